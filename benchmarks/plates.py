@@ -1,0 +1,78 @@
+"""Seconds to translate, lay out, mesh and height-map a 4-line plate of each language (JSON).
+
+    .venv/bin/python -m benchmarks.plates [--repeats 3]     # or: python benchmarks/plates.py
+
+Plates are the corpus plates en01 and zh01; each stage is timed separately and the median over
+``--repeats`` runs is reported. The translation cache is cleared before every run, so the
+translation time includes liblouis's per-character checks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+# Run as a script, this file's folder comes first on sys.path and its name would shadow the
+# `plates` package: drop that folder before importing the package.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+from plates.corpus import corpus  # noqa: E402
+from plates.geometry import DEFAULT_PRESET, resolve_geometry  # noqa: E402
+from plates.heightmap import height_map  # noqa: E402
+from plates.layout import layout_plate  # noqa: E402
+from plates.mesh import plate_mesh  # noqa: E402
+from plates.translate import DEFAULT_TABLE, _char_ok, translate  # noqa: E402
+
+
+def bench(plate_id: str, repeats: int) -> dict:
+    entry = corpus()[plate_id]
+    lang = entry.language
+    table, preset = DEFAULT_TABLE[lang], DEFAULT_PRESET[lang]
+    geometry = resolve_geometry(preset)
+    times: dict[str, list[float]] = {"translate_s": [], "layout_s": [], "mesh_s": [], "heightmap_s": []}
+    for _ in range(repeats):
+        _char_ok.cache_clear()
+        t0 = time.perf_counter()
+        for line in entry.lines:
+            translate(line, table)
+        t1 = time.perf_counter()
+        plate = layout_plate(list(entry.lines), table=table, language=lang, geometry=geometry, preset=preset,
+                             plate_id=plate_id)  # translation cached now: layout cost only
+        t2 = time.perf_counter()
+        mesh = plate_mesh(plate)
+        t3 = time.perf_counter()
+        hm = height_map(plate)
+        t4 = time.perf_counter()
+        for key, value in zip(times, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
+            times[key].append(value)
+    out = {k: round(statistics.median(v), 4) for k, v in times.items()}
+    out |= {
+        "plate_id": plate_id, "table": table, "preset": preset, "lines": len(plate.lines),
+        "cells": sum(len(line.cells) for line in plate.lines), "dots": len(plate.dot_centres()),
+        "mesh_faces": len(mesh.faces), "heightmap_px": list(hm.shape),
+        "total_s": round(sum(statistics.median(v) for v in times.values()), 4),
+    }
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    result = {
+        "benchmark": "plates",
+        "machine": {"python": platform.python_version(), "processor": platform.machine()},
+        "repeats": args.repeats,
+        "en": bench("en01", args.repeats),
+        "zh": bench("zh01", args.repeats),
+    }
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Hydra configs of braille-twin, shipped as package data (apps load them as ``pkg://conf``)."""

@@ -1,0 +1,1 @@
+"""Scripted expert demonstrations and the dataset factory (issue: expert demonstrations)."""

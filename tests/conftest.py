@@ -1,0 +1,24 @@
+"""Shared fixtures: small plates built from the real code paths (liblouis, layout)."""
+
+from __future__ import annotations
+
+import pytest
+
+from plates import layout_plate, resolve_geometry
+
+
+def make_plate(lines, *, language="en", table=None, preset=None, plate_id="fixture", **kw):
+    table = table or {"en": "en-ueb-g2", "zh": "zhcn-cbs"}[language]
+    preset = preset or {"en": "nls800", "zh": "gbt15720"}[language]
+    return layout_plate(list(lines), table=table, language=language, geometry=resolve_geometry(preset),
+                        preset=preset, plate_id=plate_id, **kw)
+
+
+@pytest.fixture(scope="session")
+def small_en_plate():
+    return make_plate(["hello world", "exit"], plate_id="small_en")
+
+
+@pytest.fixture(scope="session")
+def small_zh_plate():
+    return make_plate(["你好世界", "出口"], language="zh", plate_id="small_zh")

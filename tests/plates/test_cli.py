@@ -1,0 +1,111 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_module
+
+from plates.cli import run
+from plates.config import PlatesAppConfig
+from plates.hydra_app import to_object
+from plates.io import load_heightmap, load_plate, plate_to_dict
+from plates.translate import UntranslatableError
+
+
+def config(*overrides) -> PlatesAppConfig:
+    with initialize_config_module(config_module="conf", version_base="1.3"):
+        return to_object(compose("plates", overrides=list(overrides)), PlatesAppConfig)
+
+
+def test_user_lines_write_all_files(tmp_path):
+    cfg = config("plate.language=zh", 'plate.lines=["你好世界","出口在右边"]', "plate.plate_id=hello",
+                 "mesh.counter_plate=true")
+    index = run(cfg, tmp_path)
+    d = tmp_path / "hello"
+    assert sorted(p.name for p in d.iterdir()) == [
+        "counter_plate.stl", "heightmap.npz", "plate.json", "plate.stl", "preview.png"
+    ]
+    plate = load_plate(d)
+    assert plate.lines[0].braille == "⠝⠓⠖⠄⠱⠛⠑"
+    assert plate.table == "zhcn-cbs" and plate.preset == "gbt15720"
+    raw = json.loads((d / "plate.json").read_text(encoding="utf-8"))
+    assert raw == json.loads(json.dumps(plate_to_dict(plate), ensure_ascii=False))  # lossless round trip
+    cell = raw["lines"][0]["cells"][1]
+    assert set(cell) == {"mask", "x_mm", "y_mm", "src"} and cell["src"] == [1, 2]
+    hm = load_heightmap(d / "heightmap.npz")
+    assert hm.resolution_mm == 0.035 and hm.elevation_mm.max() == pytest.approx(0.45, abs=1e-3)
+    assert (d / "preview.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert index["hello"]["cells_per_line"] == [7, len(plate.lines[1].cells)]
+    assert json.loads((tmp_path / "plates.json").read_text(encoding="utf-8"))["hello"]["table"] == "zhcn-cbs"
+
+
+def test_text_file_and_geometry_overrides(tmp_path):
+    f = tmp_path / "sign.txt"
+    f.write_text("Exit\nPush bar\n\n", encoding="utf-8")
+    cfg = config(f"plate.text_file={f}", "plate.preset=ada", "plate.geometry.dot_height_mm=0.7",
+                 "plate.table=en-ueb-g1", "preview=false")
+    run(cfg, tmp_path / "out")
+    plate = load_plate(tmp_path / "out" / "sign")
+    assert [line.text for line in plate.lines] == ["Exit", "Push bar"]
+    assert plate.geometry.dot_height_mm == 0.7 and plate.geometry.cell_pitch_mm == 6.6
+    assert not (tmp_path / "out" / "sign" / "preview.png").exists()
+
+
+def test_failed_plate_writes_nothing(tmp_path):
+    cfg = config('plate.lines=[hello,"snow ☃ man"]', "plate.plate_id=bad")
+    with pytest.raises(UntranslatableError, match="line 1"):
+        run(cfg, tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_rewrite_replaces_a_plate_atomically(tmp_path):
+    run(config("plate.lines=[first]", "plate.plate_id=p", "preview=false"), tmp_path)
+    run(config("plate.lines=[second]", "plate.plate_id=p", "preview=false"), tmp_path)
+    assert load_plate(tmp_path / "p").lines[0].text == "second"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["p", "plates.json"]  # no temporaries left
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("plate.language=fr", "plate.language='fr'"),
+        ("plate.table=zhcn-cbs", "plate.table='zhcn-cbs' is a 'zh' table"),
+        ("plate.preset=iso", "plate.preset='iso'"),
+        ("plate.size_mm=[100]", "plate.size_mm"),
+        ("plate.geometry.dot_pitch_mm=1.0", "dot_pitch_mm"),
+        ("plate.margins.left_mm=-1", "plate.margins.left_mm"),
+        ("mesh.tolerance_mm=0", "mesh.tolerance_mm"),
+        ("heightmap.resolution_mm=2", "heightmap.resolution_mm"),
+        ("trajectory.step_mm=30", "trajectory.step_mm"),
+        ("plate.wrap=true", "plate.max_cells_per_line"),
+    ],
+)
+def test_out_of_range_configs_name_field_and_value(override, message):
+    with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("(", r"\(")):
+        config(override)
+
+
+def test_missing_text_file_is_a_clear_error(tmp_path):
+    cfg = config(f"plate.text_file={tmp_path / 'nope.txt'}")
+    with pytest.raises(FileNotFoundError, match="plate.text_file"):
+        run(cfg, tmp_path)
+
+
+@pytest.mark.slow
+def test_console_entry_point_runs_as_a_module(tmp_path):
+    out = tmp_path / "plates"
+    proc = subprocess.run(
+        [sys.executable, "-m", "plates", f"out_dir={out}", "corpus.ids=[en02]", "preview=false",
+         f"hydra.run.dir={tmp_path / 'hydra'}"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "wrote 1 plate(s)" in proc.stdout
+    plate = load_plate(out / "en02")
+    assert len(plate.lines) == 4 and plate.table == "en-ueb-g2"
+    hm = load_heightmap(out / "en02" / "heightmap.npz")
+    assert np.count_nonzero(hm.elevation_mm) > 0
+    bad = subprocess.run([sys.executable, "-m", "plates", "plate.language=de", f"hydra.run.dir={tmp_path / 'h2'}"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "plate.language='de'" in bad.stderr

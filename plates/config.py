@@ -179,3 +179,6 @@ def register_configs() -> None:
     """Register the schemas under the names ``conf/*.yaml`` put in their defaults lists."""
     cs = ConfigStore.instance()
     cs.store(name="plates_schema", node=PlatesAppConfig)
+
+
+register_configs()  # importing the schema module is enough for compose() and the apps

@@ -1,0 +1,156 @@
+"""Twin benchmarks (JSON): sensor frames/s vs PyBullet's TinyRenderer depth camera, press cycles/s.
+
+    .venv/bin/python -m benchmarks.twin [--frames 200] [--presses 60]
+
+* ``sensor``: frames/s of :class:`twin.sensor.TactileSensor` at 700 × 400 on one core
+  (``cv2.setNumThreads(1)``), for the paper's image path (``rgb=False``: penetration, spreading, shear,
+  luminance optics, contrast mapping, force) and with the colour image too (``rgb=True``), at a tilted,
+  offset contact on corpus plate en01.
+* ``camera``: PyBullet's TinyRenderer depth camera (``getCameraImage``, ``ER_TINY_RENDERER``) at the
+  same resolution looking at the same plate (slab box + one sphere per dot) from the sensor pose,
+  measured in the same run; ``ratio`` = sensor frames/s ÷ camera frames/s (target ≥ 40, ≥ 500 frames/s).
+* ``press``: full press cycles per second (safety check, IK × 2, simulated descent, render, inspect).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+import pybullet as pb  # noqa: E402
+
+from plates.corpus import corpus  # noqa: E402
+from plates.heightmap import height_map  # noqa: E402
+from twin.contact import ContactConfig, ideal_contact_pose, ideal_T_PS, perturbed_pose  # noqa: E402
+from twin.inspector import Inspector  # noqa: E402
+from twin.sensor import TactileSensor  # noqa: E402
+from twin.world import TwinWorld, _to_pb  # noqa: E402
+
+
+def corpus_plate(plate_id: str):
+    from plates.cli import PlateRequest, build_plate
+    from plates.config import PlateConfig
+
+    e = corpus()[plate_id]
+    return build_plate(PlateRequest(e.plate_id, e.language, list(e.lines)), PlateConfig(language=e.language))
+
+
+def bench_sensor(plate, hm, frames: int) -> dict:
+    sensor = TactileSensor()
+    T = ideal_T_PS(plate, 1, 3, ContactConfig())
+    from scipy.spatial.transform import Rotation
+
+    T[:3, :3] = Rotation.from_euler("xyz", [0.4, -0.3, 0.5], degrees=True).as_matrix()
+    T[:3, 3] += [0.3, -0.2, 0.05]
+    rng = np.random.default_rng(0)
+    out = {}
+    for name, rgb in (("image_path", False), ("with_rgb", True)):
+        for _ in range(5):
+            sensor.render(hm, T, rng, rgb=rgb)
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            sensor.render(hm, T, rng, rgb=rgb)
+        dt = (time.perf_counter() - t0) / frames
+        out[name] = {"ms_per_frame": round(dt * 1000, 3), "frames_per_s": round(1 / dt, 1)}
+    return out
+
+
+def bench_camera(plate, frames: int) -> dict:
+    c = pb.connect(pb.DIRECT)
+    try:
+        g = plate.geometry
+        x0, y0, x1, y1 = plate.bounds_mm
+        centres = plate.dot_centres()
+        R, h, t = g.sphere_radius_mm, g.dot_height_mm, g.base_thickness_mm
+        n = len(centres)
+        pos = [[(x0 + x1) / 2000, (y0 + y1) / 2000, t / 2000]]
+        pos += [[x / 1000, y / 1000, (R - h) / 1000] for x, y in centres]
+        kinds = [pb.GEOM_BOX] + [pb.GEOM_SPHERE] * n
+        half = [[(x1 - x0) / 2000, (y1 - y0) / 2000, t / 2000]] + [[0, 0, 0]] * n
+        radii = [0.0] + [R / 1000] * n
+        vis = pb.createVisualShapeArray(kinds, radii=radii, halfExtents=half, visualFramePositions=pos,
+                                        physicsClientId=c)
+        col = pb.createCollisionShapeArray(kinds, radii=radii, halfExtents=half, collisionFramePositions=pos,
+                                           physicsClientId=c)
+        T_BP = np.eye(4)
+        T_BP[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        T_BP[:3, 3] = [300.0, 20.0, t]
+        p, q = _to_pb(T_BP)
+        pb.createMultiBody(0, col, vis, basePosition=p, baseOrientation=q, physicsClientId=c)
+        T_PS = ideal_T_PS(plate, 1, 3, ContactConfig())
+        eye = (T_BP @ T_PS)[:3, 3] / 1000 + np.array([0, 0, 0.02])  # camera 20 mm above the gel plane
+        target = eye - np.array([0, 0, 0.05])
+        view = pb.computeViewMatrix(eye.tolist(), target.tolist(), [0, 1, 0], physicsClientId=c)
+        proj = pb.computeProjectionMatrixFOV(fov=41.1, aspect=700 / 400, nearVal=0.005, farVal=0.05, physicsClientId=c)
+        for _ in range(2):
+            pb.getCameraImage(700, 400, view, proj, renderer=pb.ER_TINY_RENDERER, physicsClientId=c)
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            _, _, _, depth, _ = pb.getCameraImage(700, 400, view, proj, renderer=pb.ER_TINY_RENDERER,
+                                                  flags=pb.ER_NO_SEGMENTATION_MASK, physicsClientId=c)
+        dt = (time.perf_counter() - t0) / frames
+        assert np.asarray(depth).shape == (400, 700)
+        return {"ms_per_frame": round(dt * 1000, 3), "frames_per_s": round(1 / dt, 2)}
+    finally:
+        pb.disconnect(physicsClientId=c)
+
+
+def bench_press(plate, hm, presses: int) -> dict:
+    cc = ContactConfig()
+    ins = Inspector()
+    rng = np.random.default_rng(0)
+    with TwinWorld(rng=np.random.default_rng(1)) as w:
+        T_BP = w.place_plate(plate, hm)
+        jobs = [(line, k) for line in range(4) for k in range(len(__import__("twin.contact").contact
+                                                                      .nominal_trajectory(plate, line, cc)))]
+        t0 = time.perf_counter()
+        steps = 0
+        for i in range(presses):
+            line, k = jobs[i % len(jobs)]
+            delta = rng.normal(0, [0.2, 0.2, 0.05, 0.2, 0.2])
+            u = perturbed_pose(ideal_contact_pose(T_BP, plate, line, k, cc), T_BP, delta)
+            res = w.press(u)
+            ins.inspect(res.frame.image, plate, res.T_PS_true, line, ideal_T_PS(plate, line, k, cc))
+            steps += res.steps
+        dt = (time.perf_counter() - t0) / presses
+    return {"ms_per_press": round(dt * 1000, 2), "presses_per_s": round(1 / dt, 1),
+            "sim_steps_per_press": steps / presses}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=200)
+    parser.add_argument("--camera-frames", type=int, default=10)
+    parser.add_argument("--presses", type=int, default=60)
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    plate = corpus_plate("en01")
+    hm = height_map(plate)
+    sensor = bench_sensor(plate, hm, args.frames)
+    camera = bench_camera(plate, args.camera_frames)
+    press = bench_press(plate, hm, args.presses)
+    result = {
+        "benchmark": "twin",
+        "machine": {"python": platform.python_version(), "processor": platform.machine(), "cv2_threads": 1},
+        "resolution": [700, 400],
+        "sensor": sensor,
+        "camera_tinyrenderer_depth": camera,
+        "ratio_sensor_over_camera": {
+            k: round(v["frames_per_s"] / camera["frames_per_s"], 1) for k, v in sensor.items()
+        },
+        "targets": {"sensor_frames_per_s": 500, "ratio": 40},
+        "press_cycle": press,
+    }
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()

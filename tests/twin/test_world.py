@@ -1,0 +1,141 @@
+import numpy as np
+import pytest
+
+from twin.contact import (
+    ContactConfig,
+    contact_depth_and_tilt,
+    ideal_contact_pose,
+    ideal_T_PS,
+    nominal_trajectory,
+    perturbed_pose,
+)
+from twin.kinematics import forward_kinematics, invert, pose_to_matrix
+from twin.perturbation import (
+    PerturbationConfig,
+    PlacementErrorConfig,
+    PressPerturbationConfig,
+    placement_error_vector,
+    sample_placement_error,
+    sample_press_perturbation,
+)
+from twin.world import T_FLANGE_S, IKError, TwinWorld, UnsafeContactError
+
+
+@pytest.fixture()
+def world(en01):
+    plate, hm = en01
+    w = TwinWorld(rng=np.random.default_rng(0))
+    w.place_plate(plate, hm)
+    yield w
+    w.close()
+
+
+def test_press_at_the_ideal_pose_is_acceptable_and_accurate(world, en01, inspector, contact):
+    plate, _ = en01
+    for line, k in [(0, 0), (2, 5), (3, 9)]:
+        u = ideal_contact_pose(world.T_BP_actual, plate, line, k, contact)
+        res = world.press(u)
+        assert res.ik_residual_mm <= 0.05
+        # the robot reaches the commanded pose within its repeatability (±0.1 mm)
+        assert np.linalg.norm(res.T_BS_true[:3, 3] - u[:3]) < 0.2
+        # the measured pose is forward kinematics of noisy encoders: close to, not equal to, the truth
+        err = np.linalg.norm(res.T_BS_measured[:3, 3] - res.T_BS_true[:3, 3])
+        assert 0 < err < 0.1
+        insp = inspector.inspect(res.frame.image, plate, res.T_PS_true, line, ideal_T_PS(plate, line, k, contact))
+        assert insp.acceptable, insp.summary
+
+
+def test_ik_solution_satisfies_our_forward_kinematics(world, en01, contact):
+    plate, _ = en01
+    T = pose_to_matrix(ideal_contact_pose(world.T_BP_actual, plate, 1, 3, contact))
+    q, residual = world.solve_ik(T)
+    assert residual <= 0.05
+    np.testing.assert_allclose((forward_kinematics(q) @ T_FLANGE_S)[:3, 3], T[:3, 3], atol=0.05)
+
+
+def test_unreachable_pose_is_an_ik_error(world):
+    far = pose_to_matrix([1500.0, 0.0, 10.0, 180.0, 0.0, 0.0])
+    with pytest.raises(IKError, match="not reached"):
+        world.solve_ik(far)
+
+
+@pytest.mark.parametrize(
+    ("delta", "match"),
+    [
+        ([0, 0, 1.5, 0, 0], "contact.max_indentation_mm"),
+        ([0, 0, 0, 6.0, 0], "contact.max_tilt_deg"),
+        ([0, 0, 0, 0, 3.5], "housing"),
+    ],
+)
+def test_unsafe_poses_are_refused_before_any_motion(world, en01, contact, delta, match):
+    plate, _ = en01
+    u = perturbed_pose(ideal_contact_pose(world.T_BP_nominal, plate, 1, 3, contact), world.T_BP_nominal, delta)
+    q_before = world.joint_positions()
+    with pytest.raises(UnsafeContactError, match=match):
+        world.press(u)
+    np.testing.assert_array_equal(world.joint_positions(), q_before)
+
+
+def test_save_and_restore_give_the_same_image(world, en01, contact):
+    plate, _ = en01
+    u = perturbed_pose(ideal_contact_pose(world.T_BP_actual, plate, 1, 2, contact), world.T_BP_actual,
+                       [0.2, -0.1, 0.05, 0.3, -0.2])
+    world.press(u)  # some history first
+    state = world.save_state()
+    a = world.press(u)
+    world.press(perturbed_pose(u, world.T_BP_actual, [1, 1, 0, 0, 0]))  # move on
+    world.restore_state(state)
+    b = world.press(u)
+    assert np.array_equal(a.frame.image, b.frame.image)
+    np.testing.assert_array_equal(a.q_measured, b.q_measured)
+
+
+def test_same_seed_same_presses(en01, contact):
+    plate, hm = en01
+    images = []
+    for _ in range(2):
+        with TwinWorld(rng=np.random.default_rng(42)) as w:
+            w.place_plate(plate, hm)
+            res = w.press(ideal_contact_pose(w.T_BP_actual, plate, 0, 1, contact))
+            images.append((res.frame.image, res.T_BS_measured))
+    assert np.array_equal(images[0][0], images[1][0])
+    np.testing.assert_array_equal(images[0][1], images[1][1])
+
+
+def test_placement_error_moves_the_plate_and_the_ideal_pose(en01, contact):
+    plate, hm = en01
+    cfg = PerturbationConfig(placement=PlacementErrorConfig(height_mm=0.1, roll_deg=0.5, pitch_deg=0.5, x_mm=1.0,
+                                                            y_mm=1.0, yaw_deg=0.5))
+    T_err = sample_placement_error(cfg, np.random.default_rng(1))
+    assert any(abs(v) > 1e-3 for v in placement_error_vector(T_err).values())
+    with TwinWorld(rng=np.random.default_rng(0)) as w:
+        T_act = w.place_plate(plate, hm, T_err)
+        np.testing.assert_allclose(invert(w.T_BP_nominal) @ T_act, T_err, atol=1e-9)
+        u_true = ideal_contact_pose(T_act, plate, 1, 2, contact)
+        u_nom = ideal_contact_pose(w.T_BP_nominal, plate, 1, 2, contact)
+        assert np.linalg.norm(u_true[:3] - u_nom[:3]) > 0.1
+        depth, tilt = contact_depth_and_tilt(u_true, T_act, plate)
+        assert depth == pytest.approx(contact.indentation_ratio * plate.geometry.dot_height_mm)
+        assert tilt == pytest.approx(0.0, abs=1e-6)
+
+
+def test_press_perturbations_follow_the_profile():
+    cfg = PerturbationConfig(press=PressPerturbationConfig(depth_mm=0.1, x_mm=0.5))
+    d = np.array([sample_press_perturbation(cfg, np.random.default_rng(i)) for i in range(400)])
+    assert d[:, 2].std() == pytest.approx(0.1, rel=0.15) and d[:, 0].std() == pytest.approx(0.5, rel=0.15)
+    assert np.all(d[:, 3:] == 0) and np.abs(d[:, 2]).max() <= 0.3 + 1e-12  # truncated at 3σ
+    u = cfg.distribution
+    assert u == "normal"
+    with pytest.raises(ValueError, match="perturbation.distribution"):
+        PerturbationConfig(distribution="cauchy")
+    with pytest.raises(ValueError, match="perturbation.press.depth_mm"):
+        PressPerturbationConfig(depth_mm=-1)
+
+
+def test_nominal_trajectory_steps_along_the_line(en01):
+    plate, _ = en01
+    cc = ContactConfig()
+    xs = nominal_trajectory(plate, 2, cc)
+    assert 9 <= len(xs) <= 12 and np.allclose(np.diff(xs), cc.step_mm)
+    with pytest.raises(ValueError, match="location"):
+        ideal_T_PS(plate, 2, len(xs), cc)

@@ -1,0 +1,65 @@
+"""Structured configs of the twin, registered in Hydra's ConfigStore (schema of ``conf/press.yaml``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hydra.core.config_store import ConfigStore
+
+from twin.contact import ContactConfig
+from twin.inspector import InspectorConfig
+from twin.perturbation import PerturbationConfig
+from twin.sensor import SensorConfig
+from twin.world import WorldConfig
+
+
+@dataclass
+class TwinConfig:
+    """Everything that defines the simulated cell."""
+
+    world: WorldConfig = field(default_factory=WorldConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    inspector: InspectorConfig = field(default_factory=InspectorConfig)
+
+
+@dataclass
+class SweepConfig:
+    """One-at-a-time offsets from the ideal contact, one contact-sheet row each (mm, deg)."""
+
+    depth_mm: list[float] = field(default_factory=lambda: [-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3])
+    roll_deg: list[float] = field(default_factory=lambda: [-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5])
+    pitch_deg: list[float] = field(default_factory=lambda: [-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5])
+    x_mm: list[float] = field(default_factory=lambda: [-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0])
+    y_mm: list[float] = field(default_factory=lambda: [-2.0, -1.5, -1.0, 0.0, 1.0, 1.5, 2.0])
+
+
+@dataclass
+class PressAppConfig:
+    """``braille-press``: press one plate location over a perturbation grid."""
+
+    out_dir: str | None = None
+    seed: int = 0
+    plate_id: str = "en01"
+    plate_dir: str | None = None  # a braille-plates output directory; null: build plate_id from the corpus
+    line: int = 0
+    location: int = 1
+    rgb: bool = False
+    twin: TwinConfig = field(default_factory=TwinConfig)
+    perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+    sweep: SweepConfig = field(default_factory=SweepConfig)
+
+    def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ValueError(f"seed={self.seed}: must be >= 0")
+        if self.line < 0 or self.location < 0:
+            raise ValueError(f"line={self.line}, location={self.location}: must be >= 0")
+
+
+def register_configs() -> None:
+    """Register the twin's schemas."""
+    cs = ConfigStore.instance()
+    cs.store(name="press_schema", node=PressAppConfig)
+
+
+register_configs()  # importing the schema module is enough for compose() and the apps

@@ -1,0 +1,81 @@
+"""xArm7 kinematics from the official modified Denavit–Hartenberg table, and pose conventions.
+
+Modified DH (Craig): ``T_{i−1,i} = Rx(α_{i−1}) · Tx(a_{i−1}) · Rz(θ_i) · Tz(d_i)``, with (mm, rad)
+d = 267, 0, 293, 0, 342.5, 0, 97; α = 0, −π/2, π/2, π/2, π/2, π/2, −π/2;
+a = 0, 0, 0, 52.5, 77.5, 0, 76 (xarm_ros2 ``xarm7_default_kinematics.yaml``). At q = 0 the flange
+is at (206, 0, 120.5) mm in the base frame B, pointing down.
+
+Poses ``u = [x, y, z, roll, pitch, yaw]`` are xArm-style: mm and degrees, fixed-axis roll-pitch-yaw
+(``R = Rz(yaw) · Ry(pitch) · Rx(roll)``, scipy's extrinsic ``"xyz"``). Matrices are 4 × 4 in mm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+MDH_D_MM = np.array([267.0, 0.0, 293.0, 0.0, 342.5, 0.0, 97.0])
+MDH_ALPHA = np.array([0.0, -np.pi / 2, np.pi / 2, np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2])
+MDH_A_MM = np.array([0.0, 0.0, 0.0, 52.5, 77.5, 0.0, 76.0])
+JOINT_LIMITS_RAD = np.array([
+    [-2 * np.pi, 2 * np.pi], [-2.059, 2.0944], [-2 * np.pi, 2 * np.pi], [-0.19198, 3.927],
+    [-2 * np.pi, 2 * np.pi], [-1.69297, np.pi], [-2 * np.pi, 2 * np.pi],
+])
+JOINT_EFFORT_NM = np.array([50.0, 50.0, 30.0, 30.0, 30.0, 20.0, 20.0])
+JOINT_VELOCITY_RAD_S = 3.14
+
+
+def mdh_transform(alpha: float, a: float, theta: float, d: float) -> np.ndarray:
+    """One modified-DH link transform (4 × 4, mm)."""
+    ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
+    return np.array([
+        [ct, -st, 0.0, a],
+        [st * ca, ct * ca, -sa, -sa * d],
+        [st * sa, ct * sa, ca, ca * d],
+        [0.0, 0.0, 0.0, 1.0],
+    ])
+
+
+def forward_kinematics(q: np.ndarray) -> np.ndarray:
+    """Flange pose ``T_B,flange`` (4 × 4, mm) for joint angles ``q`` (7, rad)."""
+    T = np.eye(4)
+    for i in range(7):
+        T = T @ mdh_transform(MDH_ALPHA[i], MDH_A_MM[i], float(q[i]), MDH_D_MM[i])
+    return T
+
+
+def within_limits(q: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Per-joint bool: is ``q`` inside the joint limits?"""
+    q = np.asarray(q, dtype=float)
+    return (q >= JOINT_LIMITS_RAD[:, 0] - tol) & (q <= JOINT_LIMITS_RAD[:, 1] + tol)
+
+
+def pose_to_matrix(u: np.ndarray) -> np.ndarray:
+    """``u = [x, y, z (mm), roll, pitch, yaw (deg)]`` → 4 × 4 (fixed-axis RPY)."""
+    u = np.asarray(u, dtype=float)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", u[3:6], degrees=True).as_matrix()
+    T[:3, 3] = u[:3]
+    return T
+
+
+def matrix_to_pose(T: np.ndarray) -> np.ndarray:
+    """4 × 4 → ``u = [x, y, z (mm), roll, pitch, yaw (deg)]``; roll is wrapped into (−180, 180]."""
+    rpy = Rotation.from_matrix(np.asarray(T)[:3, :3]).as_euler("xyz", degrees=True)
+    return np.concatenate([np.asarray(T)[:3, 3], rpy])
+
+
+def pose_delta(u_from: np.ndarray, u_to: np.ndarray) -> np.ndarray:
+    """``u_to − u_from`` with the angles wrapped into (−180, 180] degrees."""
+    d = np.asarray(u_to, dtype=float) - np.asarray(u_from, dtype=float)
+    d[3:] = (d[3:] + 180.0) % 360.0 - 180.0
+    return d
+
+
+def invert(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4 × 4 transform."""
+    R, t = T[:3, :3], T[:3, 3]
+    out = np.eye(4)
+    out[:3, :3] = R.T
+    out[:3, 3] = -R.T @ t
+    return out

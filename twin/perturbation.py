@@ -1,0 +1,130 @@
+"""Config-driven perturbations: plate placement error, per-press pose error, robot noise.
+
+Every value is a standard deviation (``distribution: normal``, truncated at 3σ) or a half-width
+(``distribution: uniform``), in the unit its name says. Angles in degrees, lengths in mm.
+
+* **Placement** (sampled once per plate placement, unknown to the expert): the actual plate pose is
+  ``T_BP_actual = T_BP_nominal · T_err``, where ``T_err`` translates by ``(x_mm, y_mm, −height_mm)``
+  in P (positive height = the plate surface is higher, closer to the sensor; P's z points into the
+  plate) and rotates by fixed-axis ``(roll_deg, pitch_deg, yaw_deg)`` about P's axes.
+* **Press** (sampled per commanded press by whoever commands it, e.g. the expert's first attempt at
+  a location): ``[x_mm, y_mm, depth_mm, roll_deg, pitch_deg]`` added to the commanded pose in the
+  plate-aligned tool frame (depth positive = deeper).
+* **Robot**: ``repeatability_mm`` (±, read as 3σ) moves the achieved TCP position away from the
+  commanded one on every press; ``encoder_noise_rad`` (σ per joint) corrupts the measured joint
+  angles from which the measured pose ``T_BS`` is computed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+DISTRIBUTIONS = ("normal", "uniform")
+
+
+def _check_nonneg(obj, prefix: str) -> None:
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if isinstance(value, float | int) and not isinstance(value, bool):
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"{prefix}.{f.name}={value!r}: must be a finite number >= 0")
+
+
+@dataclass
+class PlacementErrorConfig:
+    """Plate placement error (σ or half-width)."""
+
+    height_mm: float = 0.0
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    x_mm: float = 0.0
+    y_mm: float = 0.0
+    yaw_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_nonneg(self, "perturbation.placement")
+
+
+@dataclass
+class PressPerturbationConfig:
+    """Per-press commanded-pose perturbation (σ or half-width)."""
+
+    depth_mm: float = 0.0
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    x_mm: float = 0.0
+    y_mm: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_nonneg(self, "perturbation.press")
+
+
+@dataclass
+class RobotNoiseConfig:
+    """Robot repeatability (±mm, 3σ) and joint-encoder noise (σ, rad)."""
+
+    repeatability_mm: float = 0.1
+    encoder_noise_rad: float = 2e-5
+
+    def __post_init__(self) -> None:
+        _check_nonneg(self, "perturbation.robot")
+        if self.repeatability_mm > 5.0 or self.encoder_noise_rad > 0.01:
+            raise ValueError(
+                f"perturbation.robot: repeatability_mm={self.repeatability_mm} (allowed <= 5) or "
+                f"encoder_noise_rad={self.encoder_noise_rad} (allowed <= 0.01) is out of range"
+            )
+
+
+@dataclass
+class PerturbationConfig:
+    """A named perturbation profile (``conf/perturbation/{none,paper,hard}.yaml``)."""
+
+    name: str = "none"
+    distribution: str = "normal"
+    placement: PlacementErrorConfig = field(default_factory=PlacementErrorConfig)
+    press: PressPerturbationConfig = field(default_factory=PressPerturbationConfig)
+    robot: RobotNoiseConfig = field(default_factory=RobotNoiseConfig)
+
+    def __post_init__(self) -> None:
+        if self.distribution not in DISTRIBUTIONS:
+            raise ValueError(f"perturbation.distribution={self.distribution!r}: allowed {list(DISTRIBUTIONS)}")
+
+
+def _draw(rng: np.random.Generator, scale: np.ndarray, distribution: str) -> np.ndarray:
+    scale = np.asarray(scale, dtype=float)
+    if distribution == "uniform":
+        return rng.uniform(-1.0, 1.0, size=scale.shape) * scale
+    return np.clip(rng.standard_normal(scale.shape), -3.0, 3.0) * scale
+
+
+def sample_placement_error(cfg: PerturbationConfig, rng: np.random.Generator) -> np.ndarray:
+    """``T_err`` (4 × 4, mm) with ``T_BP_actual = T_BP_nominal · T_err``."""
+    p = cfg.placement
+    x, y, height, roll, pitch, yaw = _draw(
+        rng, [p.x_mm, p.y_mm, p.height_mm, p.roll_deg, p.pitch_deg, p.yaw_deg], cfg.distribution)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", [roll, pitch, yaw], degrees=True).as_matrix()
+    T[:3, 3] = [x, y, -height]
+    return T
+
+
+def placement_error_vector(T_err: np.ndarray) -> dict[str, float]:
+    """The placement error as named numbers (for datasets and logs)."""
+    roll, pitch, yaw = Rotation.from_matrix(T_err[:3, :3]).as_euler("xyz", degrees=True)
+    return {"x_mm": float(T_err[0, 3]), "y_mm": float(T_err[1, 3]), "height_mm": float(-T_err[2, 3]),
+            "roll_deg": float(roll), "pitch_deg": float(pitch), "yaw_deg": float(yaw)}
+
+
+def sample_press_perturbation(cfg: PerturbationConfig, rng: np.random.Generator) -> np.ndarray:
+    """``[x_mm, y_mm, depth_mm, roll_deg, pitch_deg]`` for one press."""
+    p = cfg.press
+    return _draw(rng, [p.x_mm, p.y_mm, p.depth_mm, p.roll_deg, p.pitch_deg], cfg.distribution)
+
+
+def sample_repeatability(cfg: PerturbationConfig, rng: np.random.Generator) -> np.ndarray:
+    """Achieved-minus-commanded TCP position (3, mm): ±repeatability read as 3σ."""
+    return np.clip(rng.standard_normal(3), -3, 3) * (cfg.robot.repeatability_mm / 3.0)

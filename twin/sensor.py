@@ -1,0 +1,318 @@
+"""A G1-WS-like optical tactile sensor rendered from the plate's height map (pure code, no PyBullet).
+
+Units: mm, N, MPa; images are ``(H, W) = (400, 700)`` over the 24.5 × 15.0 mm sensing region, so
+pixels are 35 µm wide and 37.5 µm tall (as the vendor specifies both numbers). Sensor frame S:
+origin at the centre of the undeformed gel surface, x along the image width (columns), y along the
+height (rows), z from the gel towards the plate. Inputs are the
+plate's height map (frame P, elevation = −z_P) and ``T_PS``, the 4 × 4 pose of S in P (mm).
+
+The model, step by step (each step is a documented, configurable physical effect):
+
+1. **Penetration.** Pixel (u, v) is the gel point ``s = ((u − c_u)·p, (v − c_v)·p, 0)`` in S. Its
+   P coordinates ``T_PS·s`` give the plate elevation ``e`` under it (bilinear lookup) and the depth
+   of the undeformed gel plane ``z_P`` (tilt included). The rigid penetration along z is
+   ``δ = max(0, z_P + e)``: the dots push into the gel where the gel plane lies below their caps,
+   and once ``z_P > 0`` the gel meets the base.
+2. **Elastic spreading.** A gel layer of thickness t does not stop at the contact edge: its surface
+   sags around each contact over a length comparable to t. As in Taxim's pyramid of Gaussian
+   filters (Si & Yuan 2022) we take the gel surface displacement
+   ``w = max(δ, κ·G_σ ∗ δ)`` with σ = ``spread_mm`` and κ = ``spread_gain``. Where contacts are
+   close (the 0.9 mm gaps inside a cell) the skirts add up, so the gel bridges them more as the
+   contacts grow. ``w`` is the depth map (like the vendor SDK's Depth output).
+3. **Shear.** A tilted indenter drags the gel surface tangentially, most where it is pressed
+   deepest: material points move by ``ζ·w·tan(tilt)`` down the tilt gradient (first-order warp),
+   which stretches the deep-side dots.
+4. **Optics.** The camera views the gel's reflective membrane under ``lights`` (GelSight/TACTO
+   style): ``I = B·V + Σ_k c_k (n·l_k − n₀·l_k) + g·w + noise``, clipped to 8 bits, with B the
+   background colour, V a radial vignetting, n the membrane normal from ∇w, n₀ = +z,
+   ``g = indent_gain_per_mm`` the brightening of pressed membrane (light path through compressed
+   gel), Gaussian camera noise (σ = ``noise_std`` per channel; TACTO uses 7 on a 0–255 scale).
+   The clip to 255 matters: under excessive indentation the dots saturate while the gaps keep
+   brightening, and the contrast-mapped dots merge. The paper's image is computed from the
+   luminance of I (the shading is linear in the lights, so it is one effective light), clipped
+   at 8 bits; the RGB image, which costs four times as much, is rendered when asked for
+   (``render(..., rgb=True)``) with each channel clipped on its own.
+5. **The paper's image.** The grey difference to the no-contact reference frame, mapped so that
+   its 2nd percentile is 0 and its 98th is 255 (paper §IV), with the range kept ≥
+   ``contrast_min_range`` grey levels so that a frame without contact stays dark instead of
+   amplifying noise.
+6. **Force.** A thin, bonded, nearly incompressible layer behaves like a Winkler foundation:
+   ``p = E_eff·δ / t``, ``F = Σ p·A_px`` (N). With E_eff = 0.3 MPa and t = 2 mm a good Braille
+   contact gives ≈ 0.5 N and pressing the base adds several newtons (the G1-WS range is 0–25 N).
+
+Everything random comes from the ``numpy.random.Generator`` passed to :meth:`TactileSensor.render`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from plates.heightmap import HeightMap
+
+IMAGE_W, IMAGE_H = 700, 400
+WIDTH_MM, HEIGHT_MM = 24.5, 15.0
+
+
+@dataclass
+class LightConfig:
+    """One light: azimuth (deg, from +x_S towards +y_S), elevation above the gel (deg), RGB gain."""
+
+    azimuth_deg: float = 0.0
+    elevation_deg: float = 30.0
+    rgb: list[float] = field(default_factory=lambda: [120.0, 0.0, 0.0])
+
+
+def _default_lights() -> list[LightConfig]:
+    return [
+        LightConfig(azimuth_deg=90.0, rgb=[140.0, 10.0, 10.0]),
+        LightConfig(azimuth_deg=210.0, rgb=[10.0, 140.0, 10.0]),
+        LightConfig(azimuth_deg=330.0, rgb=[10.0, 10.0, 140.0]),
+    ]
+
+
+@dataclass
+class SensorConfig:
+    """Optical tactile sensor parameters (units in the names).
+
+    The sensing region and resolution are the G1-WS's; the gel and optics values are a first
+    calibration of this model, chosen so that a dot cap is fully imaged at 60–90 % of its height
+    and the gaps of a cell merge when the gel presses the base (see ``braille-press``).
+    """
+
+    width_px: int = IMAGE_W
+    height_px: int = IMAGE_H
+    width_mm: float = WIDTH_MM
+    height_mm: float = HEIGHT_MM
+    gel_thickness_mm: float = 2.0
+    gel_modulus_mpa: float = 0.3
+    spread_mm: float = 0.45
+    spread_gain: float = 2.0
+    shear_gain: float = 6.0
+    indent_gain_per_mm: float = 420.0
+    background_rgb: list[float] = field(default_factory=lambda: [88.0, 92.0, 96.0])
+    vignetting: float = 0.25
+    lights: list[LightConfig] = field(default_factory=_default_lights)
+    noise_std: float = 2.0
+    contrast_low_pct: float = 2.0
+    contrast_high_pct: float = 98.0
+    contrast_min_range: float = 40.0
+    markers: bool = False
+    marker_grid: list[int] = field(default_factory=lambda: [26, 14])
+    marker_radius_mm: float = 0.15
+
+    def __post_init__(self) -> None:
+        checks = {
+            "width_px": (16, 4096), "height_px": (16, 4096), "width_mm": (1.0, 200.0), "height_mm": (1.0, 200.0),
+            "gel_thickness_mm": (0.2, 10.0), "gel_modulus_mpa": (0.001, 100.0), "spread_mm": (0.0, 5.0),
+            "spread_gain": (0.0, 10.0), "shear_gain": (0.0, 100.0), "indent_gain_per_mm": (0.0, 5000.0),
+            "vignetting": (0.0, 0.9), "noise_std": (0.0, 50.0), "contrast_low_pct": (0.0, 50.0),
+            "contrast_high_pct": (50.0, 100.0), "contrast_min_range": (1.0, 255.0), "marker_radius_mm": (0.01, 1.0),
+        }
+        for name, (lo, hi) in checks.items():
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"sensor.{name}={value!r}: allowed {lo}..{hi}")
+        if len(self.background_rgb) != 3 or len(self.marker_grid) != 2:
+            raise ValueError("sensor.background_rgb needs 3 values and sensor.marker_grid 2")
+
+    @property
+    def pixel_x_mm(self) -> float:
+        """Pixel pitch along x_S, image columns (mm/px)."""
+        return self.width_mm / self.width_px
+
+    @property
+    def pixel_y_mm(self) -> float:
+        """Pixel pitch along y_S, image rows (mm/px)."""
+        return self.height_mm / self.height_px
+
+
+@dataclass(frozen=True)
+class TactileFrame:
+    """One rendered contact.
+
+    Attributes:
+        depth_mm: ``(H, W)`` float32 gel surface displacement along z_S (mm).
+        raw_rgb: ``(H, W, 3)`` uint8 camera image, or ``None`` unless rendered with ``rgb=True``.
+        raw_gray: ``(H, W)`` uint8 luminance camera image (what the paper's image is computed from).
+        image: ``(H, W)`` uint8, the paper's contrast-mapped single-channel image.
+        force_n: normal contact force (N).
+        penetration_mm: ``(H, W)`` float32 rigid penetration δ (mm) before spreading.
+    """
+
+    depth_mm: np.ndarray
+    raw_rgb: np.ndarray | None
+    raw_gray: np.ndarray
+    image: np.ndarray
+    force_n: float
+    penetration_mm: np.ndarray
+
+
+def contrast_map(gray: np.ndarray, low_pct: float = 2.0, high_pct: float = 98.0, min_range: float = 1.0) -> np.ndarray:
+    """Map the ``low_pct`` percentile to 0 and the ``high_pct`` one to 255 (uint8 in, uint8 out).
+
+    Percentiles come from the 256-bin histogram (exact for uint8 input) so the mapping costs a
+    histogram and a lookup table; ``min_range`` keeps the stretch finite on flat frames.
+    """
+    if gray.dtype != np.uint8:
+        raise TypeError(f"contrast_map needs uint8, got {gray.dtype}")
+    hist = cv2.calcHist([gray], [0], None, [256], [0, 256]).ravel()
+    cdf = np.cumsum(hist) / gray.size
+    lo = float(np.searchsorted(cdf, low_pct / 100.0))
+    hi = float(np.searchsorted(cdf, high_pct / 100.0))
+    span = max(hi - lo, min_range)
+    lut = np.clip((np.arange(256) - lo) * (255.0 / span), 0, 255).astype(np.uint8)
+    return cv2.LUT(gray, lut)
+
+
+class TactileSensor:
+    """Renders :class:`TactileFrame` s; holds the pixel grids and the no-contact reference frame.
+
+    Camera noise is drawn as a random window of a bank of pre-drawn Gaussian frames (seeded by
+    ``noise_seed``), so that a frame costs a slice instead of 840 k fresh normal samples; which
+    bank and which window comes from the ``rng`` passed to :meth:`render`.
+    """
+
+    NOISE_BANKS = 4
+    NOISE_PAD = 64
+
+    def __init__(self, cfg: SensorConfig | None = None, noise_seed: int = 0):
+        self.cfg = cfg = cfg or SensorConfig()
+        W, H = cfg.width_px, cfg.height_px
+        self.xs = ((np.arange(W, dtype=np.float32) - (W - 1) / 2) * cfg.pixel_x_mm)[None, :]  # (1, W) x_S (mm)
+        self.ys = ((np.arange(H, dtype=np.float32) - (H - 1) / 2) * cfg.pixel_y_mm)[:, None]  # (H, 1) y_S (mm)
+        r2 = (self.xs / (cfg.width_mm / 2)) ** 2 + (self.ys / (cfg.width_mm / 2)) ** 2
+        vignette = (1.0 - cfg.vignetting * r2).astype(np.float32)  # (H, W)
+        self.background = np.ascontiguousarray(
+            vignette[..., None] * np.asarray(cfg.background_rgb, dtype=np.float32))  # (H, W, 3)
+        self.lights = np.array(
+            [[math.cos(math.radians(L.elevation_deg)) * math.cos(math.radians(L.azimuth_deg)),
+              math.cos(math.radians(L.elevation_deg)) * math.sin(math.radians(L.azimuth_deg)),
+              math.sin(math.radians(L.elevation_deg))] for L in cfg.lights], dtype=np.float32)  # (K, 3)
+        # per-pixel colour mix: rgb = Σ_k shade_k · c_k + g·w  → one (3 × (K+1)) matrix for cv2.transform
+        self.mix = np.hstack([np.array([L.rgb for L in cfg.lights], dtype=np.float32).T,
+                              np.full((3, 1), cfg.indent_gain_per_mm, np.float32)])
+        self.marker_mask = self._markers() if cfg.markers else None
+        # luminance path: Y = 0.299 R + 0.587 G + 0.114 B of every term (OpenCV's RGB2GRAY weights)
+        lum = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+        self.light_gray = (self.mix[:, :-1].T @ lum)[:, None] * self.lights  # (K, 3), Σ over lights below
+        self.light_gray = self.light_gray.sum(axis=0)  # one effective light for the luminance
+        self.background_gray = np.ascontiguousarray(self.background @ lum)  # (H, W)
+        self.background_gray_minus_lz = np.ascontiguousarray(self.background_gray - np.float32(self.light_gray[2]))
+        self.xs_full = np.ascontiguousarray(np.broadcast_to(self.xs, (H, W)))
+        self.ys_full = np.ascontiguousarray(np.broadcast_to(self.ys, (H, W)))
+        self.marker_dim = None if self.marker_mask is None else (1.0 - 0.7 * self.marker_mask)
+        bank_rng = np.random.default_rng(noise_seed)
+        shape = (self.NOISE_BANKS, H + self.NOISE_PAD, W + self.NOISE_PAD)
+        self.noise_bank = bank_rng.standard_normal((*shape, 3), dtype=np.float32) * np.float32(cfg.noise_std)
+        # luminance of independent per-channel noise (same draws, so gray and RGB frames agree)
+        self.noise_bank_gray = np.ascontiguousarray(self.noise_bank @ lum)
+        zero = np.zeros((H, W), np.float32)
+        self.reference_gray = self._luminance(zero, None)  # noise-free, no contact
+
+    def _markers(self) -> np.ndarray:
+        cfg = self.cfg
+        mask = np.zeros((cfg.height_px, cfg.width_px), np.float32)
+        nx, ny = cfg.marker_grid
+        rad = max(1, round(cfg.marker_radius_mm / cfg.pixel_x_mm))
+        for i in range(nx):
+            for j in range(ny):
+                u = round((i + 0.5) * cfg.width_px / nx)
+                v = round((j + 0.5) * cfg.height_px / ny)
+                cv2.circle(mask, (u, v), rad, 1.0, -1, lineType=cv2.LINE_AA)
+        return mask
+
+    def _spread(self, delta: np.ndarray) -> np.ndarray:
+        """``κ·G_σ ∗ δ``, blurred at quarter resolution (σ is tens of pixels; the result is smooth)."""
+        cfg = self.cfg
+        if cfg.spread_mm <= 0 or cfg.spread_gain <= 0:
+            return np.zeros_like(delta)
+        f = 4
+        small = cv2.resize(delta, (cfg.width_px // f, cfg.height_px // f), interpolation=cv2.INTER_AREA)
+        small = cv2.GaussianBlur(small, (0, 0), sigmaX=cfg.spread_mm / cfg.pixel_x_mm / f,
+                                 sigmaY=cfg.spread_mm / cfg.pixel_y_mm / f, borderType=cv2.BORDER_REPLICATE)
+        return cv2.resize(cv2.multiply(small, float(cfg.spread_gain)), (cfg.width_px, cfg.height_px),
+                          interpolation=cv2.INTER_LINEAR)
+
+    def _luminance(self, w: np.ndarray, noise: np.ndarray | None) -> np.ndarray:
+        """Luminance of the raw camera image (float32 (H, W), unclipped) for a displacement ``w``."""
+        gx = cv2.Sobel(w, cv2.CV_32F, 1, 0, ksize=3, scale=1.0 / (8 * self.cfg.pixel_x_mm))  # ∂w/∂x
+        gy = cv2.Sobel(w, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / (8 * self.cfg.pixel_y_mm))  # ∂w/∂y
+        lx, ly, lz = (float(v) for v in self.light_gray)
+        # Σ_k c_k (n·l_k − n₀·l_k) = n·L − n₀·L with L = Σ_k c_k l_k, n = (∂w/∂x, ∂w/∂y, 1)/|·|
+        # (OpenCV element-wise calls: SIMD and no temporaries, several times faster than numpy here)
+        img = cv2.addWeighted(gx, lx, gy, ly, lz)
+        norm = cv2.magnitude(gx, gy)
+        norm = cv2.sqrt(cv2.add(cv2.multiply(norm, norm), 1.0))
+        img = cv2.divide(img, norm)
+        img = cv2.scaleAdd(w, float(self.cfg.indent_gain_per_mm), img)
+        img = cv2.add(img, self.background_gray_minus_lz)
+        if self.marker_dim is not None:
+            img = cv2.multiply(img, self.marker_dim)
+        if noise is not None:
+            img = cv2.add(img, np.ascontiguousarray(noise))
+        return img
+
+    def _optics(self, w: np.ndarray, noise: np.ndarray | None) -> np.ndarray:
+        """Raw camera image (float32 (H, W, 3), unclipped) of a membrane displaced by ``w`` (mm)."""
+        gx = cv2.Sobel(w, cv2.CV_32F, 1, 0, ksize=3, scale=1.0 / (8 * self.cfg.pixel_x_mm))  # ∂w/∂x
+        gy = cv2.Sobel(w, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / (8 * self.cfg.pixel_y_mm))  # ∂w/∂y
+        inv = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
+        # membrane normal seen from the camera: n = (∂w/∂x, ∂w/∂y, 1)/|·| — the membrane bulges towards
+        # the camera (−z_S) where pressed, so its normal tilts up the slope of w; shade_k = n·l_k − n₀·l_k
+        planes = [(gx * lx + gy * ly + lz) * inv - lz for lx, ly, lz in self.lights]
+        img = cv2.transform(cv2.merge([*planes, w]), self.mix)  # (H, W, 3)
+        img += self.background
+        if self.marker_dim is not None:
+            img *= self.marker_dim[..., None]
+        if noise is not None:
+            img += noise
+        return img
+
+    def render(self, heightmap: HeightMap, T_PS: np.ndarray, rng: np.random.Generator,
+               rgb: bool = False) -> TactileFrame:
+        """Render the contact of the gel at pose ``T_PS`` (4 × 4, mm) on a plate.
+
+        Args:
+            heightmap: the plate's elevation map in P.
+            T_PS: pose of S in P.
+            rng: the only source of randomness (camera noise).
+            rgb: also render the colour camera image (4× the cost of the rest).
+        """
+        cfg = self.cfg
+        R, t = T_PS[:3, :3].astype(np.float64), T_PS[:3, 3].astype(np.float64)
+        px, py, res = cfg.pixel_x_mm, cfg.pixel_y_mm, heightmap.resolution_mm
+        cu, cv_ = (cfg.width_px - 1) / 2, (cfg.height_px - 1) / 2
+        # pixel (u, v) → P (x, y): x = t_x + R00·(u − cu)·px + R01·(v − cv)·py, likewise y; → height-map pixels
+        A = np.array([[R[0, 0] * px, R[0, 1] * py], [R[1, 0] * px, R[1, 1] * py]]) / res
+        b = (t[:2] - np.asarray(heightmap.origin_mm)) / res - A @ np.array([cu, cv_])
+        M = np.hstack([A, b[:, None]])  # maps destination pixel → source pixel
+        elev = cv2.warpAffine(heightmap.elevation_mm, M, (cfg.width_px, cfg.height_px),
+                              flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
+                              borderValue=0.0)
+        plane = cv2.addWeighted(self.xs_full, float(R[2, 0]), self.ys_full, float(R[2, 1]), float(t[2]))  # z_P
+        delta = cv2.max(cv2.add(plane, elev), 0.0)  # (H, W) mm
+        w = cv2.max(delta, self._spread(delta))
+        # shear: tilt of the gel plane relative to the plate, as a gradient of depth (dimensionless)
+        tilt = (float(R[2, 0]), float(R[2, 1]))
+        if cfg.shear_gain > 0 and math.hypot(*tilt) > 1e-6:
+            gx = cv2.Sobel(w, cv2.CV_32F, 1, 0, ksize=3, scale=1.0 / (8 * px))  # ∂w/∂x
+            gy = cv2.Sobel(w, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / (8 * py))
+            # tangential displacement s = ζ·w·tilt (mm): deeper points move further; w(x − s) ≈ w − s·∇w
+            drag = cv2.multiply(cv2.addWeighted(gx, tilt[0] * cfg.shear_gain, gy, tilt[1] * cfg.shear_gain, 0.0), w)
+            w = cv2.max(cv2.subtract(w, drag), 0.0)
+        k = int(rng.integers(self.NOISE_BANKS))
+        oy, ox = (int(v) for v in rng.integers(self.NOISE_PAD, size=2))
+        window = (k, slice(oy, oy + cfg.height_px), slice(ox, ox + cfg.width_px))
+        lum = self._luminance(w, self.noise_bank_gray[window])
+        raw_gray = cv2.convertScaleAbs(cv2.max(lum, 0.0))  # saturating cast to uint8: the camera clips
+        diff = cv2.max(cv2.subtract(raw_gray.astype(np.float32), self.reference_gray), 0.0)
+        image = contrast_map(cv2.convertScaleAbs(diff), cfg.contrast_low_pct, cfg.contrast_high_pct,
+                             cfg.contrast_min_range)
+        raw_rgb = cv2.convertScaleAbs(cv2.max(self._optics(w, self.noise_bank[window]), 0.0)) if rgb else None
+        force = float(cfg.gel_modulus_mpa / cfg.gel_thickness_mm * float(cv2.sumElems(delta)[0]) * px * py)
+        return TactileFrame(depth_mm=w, raw_rgb=raw_rgb, raw_gray=raw_gray, image=image, force_n=force,
+                            penetration_mm=delta)

@@ -87,7 +87,8 @@ def load_louis() -> ModuleType:
 
     @module.LogCallback
     def _to_logging(level: int, message: bytes) -> None:
-        py_level = logging.DEBUG if level < module.LOG_WARN else logging.INFO
+        # table-compilation warnings ("Duplicate emphasis class") are noise for users: debug; errors: warning
+        py_level = logging.DEBUG if level < module.LOG_ERROR else logging.WARNING
         log.log(py_level, "liblouis: %s", message.decode("utf-8", "replace"))
 
     _log_callback = _to_logging

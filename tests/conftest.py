@@ -22,3 +22,14 @@ def small_en_plate():
 @pytest.fixture(scope="session")
 def small_zh_plate():
     return make_plate(["你好世界", "出口"], language="zh", plate_id="small_zh")
+
+
+@pytest.fixture(scope="session")
+def en01():
+    """Corpus plate en01 and its height map."""
+    from plates.corpus import corpus
+    from plates.heightmap import height_map
+
+    e = corpus()["en01"]
+    p = make_plate(e.lines, plate_id="en01")
+    return p, height_map(p)

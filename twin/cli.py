@@ -33,7 +33,7 @@ from plates.layout import Plate
 from twin.config import PressAppConfig, register_configs
 from twin.contact import ideal_contact_pose, ideal_T_PS, perturbed_pose
 from twin.inspector import Inspection, Inspector
-from twin.perturbation import placement_error_vector, sample_placement_error
+from twin.perturbation import placement_error_vector, plate_centre_mm, sample_placement_error
 from twin.recording import STATUS_COLOURS, TwinRecorder
 from twin.world import IKError, TwinWorld, UnsafeContactError
 
@@ -80,7 +80,8 @@ def run(cfg: PressAppConfig, out: Path) -> dict:
     recorder = TwinRecorder(out / "press.rrd", recording_id=f"press-{plate.plate_id}-{cfg.seed}")
     rows, records = [], []
     with TwinWorld(tc.world, tc.sensor, tc.contact, cfg.perturbation, rng=press_rng, noise_seed=cfg.seed) as world:
-        T_err = sample_placement_error(cfg.perturbation, placement_rng)
+        centre = plate_centre_mm(plate)
+        T_err = sample_placement_error(cfg.perturbation, placement_rng, centre)
         T_BP = world.place_plate(plate, hm, T_err)
         recorder.log_plate(plate, T_BP)
         inspector = Inspector(tc.inspector, tc.sensor.width_px, tc.sensor.height_px, tc.sensor.width_mm,
@@ -122,7 +123,7 @@ def run(cfg: PressAppConfig, out: Path) -> dict:
     (out / "contact_sheet.png").write_bytes(png.tobytes())
     summary = {
         "plate_id": plate.plate_id, "line": cfg.line, "location": cfg.location, "seed": cfg.seed,
-        "perturbation": cfg.perturbation.name, "placement_error": placement_error_vector(T_err),
+        "perturbation": cfg.perturbation.name, "placement_error": placement_error_vector(T_err, centre),
         "accepted": accepted, "presses": records,
     }
     tmp = out / "press.json.tmp"

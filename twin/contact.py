@@ -28,7 +28,7 @@ class ContactConfig:
     window_height_mm: float = 15.0
     step_mm: float = 12.0
     approach_mm: float = 3.0  # start of the descent, above the contact pose along −z_S
-    max_indentation_mm: float = 1.2  # deepest allowed gel-plane depth below the dot tops (nominal plate)
+    max_indentation_mm: float = 1.5  # deepest allowed gel-plane depth below the dot tops (nominal plate)
     max_tilt_deg: float = 4.0  # largest allowed angle between z_S and the nominal plate normal
 
     def __post_init__(self) -> None:
@@ -59,6 +59,16 @@ def ideal_T_PS(plate: Plate, line: int, k: int, cfg: ContactConfig) -> np.ndarra
     T = np.eye(4)
     h = plate.geometry.dot_height_mm
     T[:3, 3] = [xs[k], plate.lines[line].y_mm, cfg.indentation_ratio * h - h]
+    return T
+
+
+def ideal_T_PS_at(plate: Plate, line: int, x_mm: float, cfg: ContactConfig) -> np.ndarray:
+    """Ideal pose of S in P for a window centred at ``x_mm`` on a line (any x, not only trajectory steps)."""
+    if not 0 <= line < len(plate.lines):
+        raise ValueError(f"line={line}: plate {plate.plate_id} has lines 0..{len(plate.lines) - 1}")
+    T = np.eye(4)
+    h = plate.geometry.dot_height_mm
+    T[:3, 3] = [x_mm, plate.lines[line].y_mm, cfg.indentation_ratio * h - h]
     return T
 
 

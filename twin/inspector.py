@@ -52,7 +52,7 @@ class InspectorConfig:
     noise_area_frac: float = 0.04
     match_frac: float = 0.10
     missing_frac: float = 0.15
-    incomplete_frac: float = 0.60
+    incomplete_frac: float = 0.40
     oversize_frac: float = 1.60
     max_aspect: float = 1.45
     max_offset_frac: float = 0.45

@@ -4,9 +4,11 @@ Every value is a standard deviation (``distribution: normal``, truncated at 3σ)
 (``distribution: uniform``), in the unit its name says. Angles in degrees, lengths in mm.
 
 * **Placement** (sampled once per plate placement, unknown to the expert): the actual plate pose is
-  ``T_BP_actual = T_BP_nominal · T_err``, where ``T_err`` translates by ``(x_mm, y_mm, −height_mm)``
-  in P (positive height = the plate surface is higher, closer to the sensor; P's z points into the
-  plate) and rotates by fixed-axis ``(roll_deg, pitch_deg, yaw_deg)`` about P's axes.
+  ``T_BP_actual = T_BP_nominal · T_err``, where ``T_err`` rotates the plate by fixed-axis
+  ``(roll_deg, pitch_deg, yaw_deg)`` about P's axes through the plate's *centre* (a plate tilted on a
+  table pivots about its middle, not about its text corner) and translates it by
+  ``(x_mm, y_mm, −height_mm)`` in P (positive height = the plate surface is higher, closer to the
+  sensor; P's z points into the plate).
 * **Press** (sampled per commanded press by whoever commands it, e.g. the expert's first attempt at
   a location): ``[x_mm, y_mm, depth_mm, roll_deg, pitch_deg]`` added to the commanded pose in the
   plate-aligned tool frame (depth positive = deeper).
@@ -101,22 +103,34 @@ def _draw(rng: np.random.Generator, scale: np.ndarray, distribution: str) -> np.
     return np.clip(rng.standard_normal(scale.shape), -3.0, 3.0) * scale
 
 
-def sample_placement_error(cfg: PerturbationConfig, rng: np.random.Generator) -> np.ndarray:
-    """``T_err`` (4 × 4, mm) with ``T_BP_actual = T_BP_nominal · T_err``."""
+def sample_placement_error(cfg: PerturbationConfig, rng: np.random.Generator,
+                           centre_mm: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """``T_err`` (4 × 4, mm) with ``T_BP_actual = T_BP_nominal · T_err``; rotation about ``centre_mm`` (P, x y)."""
     p = cfg.placement
     x, y, height, roll, pitch, yaw = _draw(
         rng, [p.x_mm, p.y_mm, p.height_mm, p.roll_deg, p.pitch_deg, p.yaw_deg], cfg.distribution)
+    R = Rotation.from_euler("xyz", [roll, pitch, yaw], degrees=True).as_matrix()
+    c = np.array([centre_mm[0], centre_mm[1], 0.0])
     T = np.eye(4)
-    T[:3, :3] = Rotation.from_euler("xyz", [roll, pitch, yaw], degrees=True).as_matrix()
-    T[:3, 3] = [x, y, -height]
+    T[:3, :3] = R
+    T[:3, 3] = c - R @ c + np.array([x, y, -height])
     return T
 
 
-def placement_error_vector(T_err: np.ndarray) -> dict[str, float]:
-    """The placement error as named numbers (for datasets and logs)."""
-    roll, pitch, yaw = Rotation.from_matrix(T_err[:3, :3]).as_euler("xyz", degrees=True)
-    return {"x_mm": float(T_err[0, 3]), "y_mm": float(T_err[1, 3]), "height_mm": float(-T_err[2, 3]),
+def placement_error_vector(T_err: np.ndarray, centre_mm: tuple[float, float] = (0.0, 0.0)) -> dict[str, float]:
+    """The placement error as named numbers (for datasets and logs); inverse of :func:`sample_placement_error`."""
+    R = T_err[:3, :3]
+    roll, pitch, yaw = Rotation.from_matrix(R).as_euler("xyz", degrees=True)
+    c = np.array([centre_mm[0], centre_mm[1], 0.0])
+    x, y, z = T_err[:3, 3] - (c - R @ c)
+    return {"x_mm": float(x), "y_mm": float(y), "height_mm": float(-z),
             "roll_deg": float(roll), "pitch_deg": float(pitch), "yaw_deg": float(yaw)}
+
+
+def plate_centre_mm(plate) -> tuple[float, float]:
+    """Centre of a plate's body in P (x, y, mm): the pivot of placement tilts."""
+    x0, y0, x1, y1 = plate.bounds_mm
+    return ((x0 + x1) / 2, (y0 + y1) / 2)
 
 
 def sample_press_perturbation(cfg: PerturbationConfig, rng: np.random.Generator) -> np.ndarray:

@@ -54,6 +54,12 @@ def blueprint() -> rrb.Blueprint:
     )
 
 
+def _png(image: np.ndarray) -> bytes:
+    import cv2
+
+    return cv2.imencode(".png", image)[1].tobytes()
+
+
 class TwinRecorder:
     """Writes one ``.rrd`` file (headless)."""
 
@@ -96,7 +102,7 @@ class TwinRecorder:
                                                               colors=[(90, 90, 96)]), static=True)
 
     def log_press(self, result, inspection: Inspection | None, label: str = "",
-                  robot: int | None = None, client: int | None = None) -> None:
+                  robot: int | None = None, client: int | None = None, depth: bool = True) -> None:
         """One press on the ``press`` timeline (``result`` is a :class:`twin.world.PressResult`)."""
         rec = self.rec
         rec.set_time("press", sequence=self.index)
@@ -105,8 +111,10 @@ class TwinRecorder:
             self.log_robot(robot, client)
         rec.log("robot/joints", rr.Scalars(result.q_measured))
         f = result.frame
-        rec.log("tactile/image", rr.Image(f.image))
-        rec.log("tactile/depth", rr.DepthImage(f.depth_mm, meter=1000.0))  # depth in mm: 1000 units per metre
+        # the image goes in as PNG (lossless, ~20× smaller than raw pixels); depth maps are optional (4 B/px)
+        rec.log("tactile/image", rr.EncodedImage(contents=_png(f.image), media_type="image/png"))
+        if depth:
+            rec.log("tactile/depth", rr.DepthImage(f.depth_mm, meter=1000.0))  # depth in mm: 1000 units per metre
         if f.raw_rgb is not None:
             rec.log("tactile/raw", rr.Image(f.raw_rgb))
         rec.log("tactile/force_n", rr.Scalars(f.force_n))

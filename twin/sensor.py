@@ -141,6 +141,7 @@ class TactileFrame:
         image: ``(H, W)`` uint8, the paper's contrast-mapped single-channel image.
         force_n: normal contact force (N).
         penetration_mm: ``(H, W)`` float32 rigid penetration δ (mm) before spreading.
+        noise_window: ``(bank, row, col)`` of the camera-noise window used (to re-render the frame).
     """
 
     depth_mm: np.ndarray
@@ -149,6 +150,7 @@ class TactileFrame:
     image: np.ndarray
     force_n: float
     penetration_mm: np.ndarray
+    noise_window: tuple[int, int, int] = (0, 0, 0)
 
 
 def contrast_map(gray: np.ndarray, low_pct: float = 2.0, high_pct: float = 98.0, min_range: float = 1.0) -> np.ndarray:
@@ -272,8 +274,8 @@ class TactileSensor:
             img += noise
         return img
 
-    def render(self, heightmap: HeightMap, T_PS: np.ndarray, rng: np.random.Generator,
-               rgb: bool = False) -> TactileFrame:
+    def render(self, heightmap: HeightMap, T_PS: np.ndarray, rng: np.random.Generator | None,
+               rgb: bool = False, noise_window: tuple[int, int, int] | None = None) -> TactileFrame:
         """Render the contact of the gel at pose ``T_PS`` (4 × 4, mm) on a plate.
 
         Args:
@@ -281,6 +283,7 @@ class TactileSensor:
             T_PS: pose of S in P.
             rng: the only source of randomness (camera noise).
             rgb: also render the colour camera image (4× the cost of the rest).
+            noise_window: reuse a frame's ``noise_window`` instead of drawing one (re-rendering).
         """
         cfg = self.cfg
         R, t = T_PS[:3, :3].astype(np.float64), T_PS[:3, 3].astype(np.float64)
@@ -304,8 +307,14 @@ class TactileSensor:
             # tangential displacement s = ζ·w·tilt (mm): deeper points move further; w(x − s) ≈ w − s·∇w
             drag = cv2.multiply(cv2.addWeighted(gx, tilt[0] * cfg.shear_gain, gy, tilt[1] * cfg.shear_gain, 0.0), w)
             w = cv2.max(cv2.subtract(w, drag), 0.0)
-        k = int(rng.integers(self.NOISE_BANKS))
-        oy, ox = (int(v) for v in rng.integers(self.NOISE_PAD, size=2))
+        if noise_window is None:
+            k = int(rng.integers(self.NOISE_BANKS))
+            oy, ox = (int(v) for v in rng.integers(self.NOISE_PAD, size=2))
+        else:
+            k, oy, ox = (int(v) for v in noise_window)
+            if not (0 <= k < self.NOISE_BANKS and 0 <= oy < self.NOISE_PAD and 0 <= ox < self.NOISE_PAD):
+                raise ValueError(f"noise_window={noise_window}: allowed bank < {self.NOISE_BANKS}, offsets < "
+                                 f"{self.NOISE_PAD}")
         window = (k, slice(oy, oy + cfg.height_px), slice(ox, ox + cfg.width_px))
         lum = self._luminance(w, self.noise_bank_gray[window])
         raw_gray = cv2.convertScaleAbs(cv2.max(lum, 0.0))  # saturating cast to uint8: the camera clips
@@ -315,4 +324,4 @@ class TactileSensor:
         raw_rgb = cv2.convertScaleAbs(cv2.max(self._optics(w, self.noise_bank[window]), 0.0)) if rgb else None
         force = float(cfg.gel_modulus_mpa / cfg.gel_thickness_mm * float(cv2.sumElems(delta)[0]) * px * py)
         return TactileFrame(depth_mm=w, raw_rgb=raw_rgb, raw_gray=raw_gray, image=image, force_n=force,
-                            penetration_mm=delta)
+                            penetration_mm=delta, noise_window=(k, oy, ox))

@@ -241,6 +241,10 @@ class TwinWorld:
         for i in range(N_JOINTS):
             pb.resetJointState(self.robot, i, float(q[i]), 0.0, physicsClientId=self.client)
 
+    def reset_robot(self) -> None:
+        """Put the arm back at its rest pose (every demonstration group starts from here)."""
+        self._set_joints(np.array(self.cfg.rest_pose_rad))
+
     def joint_positions(self) -> np.ndarray:
         """Current joint angles (7, rad)."""
         return np.array([s[0] for s in pb.getJointStates(self.robot, range(N_JOINTS), physicsClientId=self.client)])

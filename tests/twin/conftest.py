@@ -1,19 +1,9 @@
 import numpy as np
 import pytest
 
-from plates.corpus import corpus
-from plates.heightmap import height_map
-from tests.conftest import make_plate
 from twin.contact import ContactConfig, ideal_T_PS
 from twin.inspector import Inspector
 from twin.sensor import TactileSensor
-
-
-@pytest.fixture(scope="session")
-def en01():
-    e = corpus()["en01"]
-    p = make_plate(e.lines, plate_id="en01")
-    return p, height_map(p)
 
 
 @pytest.fixture(scope="session")

@@ -139,3 +139,21 @@ def test_nominal_trajectory_steps_along_the_line(en01):
     assert 9 <= len(xs) <= 12 and np.allclose(np.diff(xs), cc.step_mm)
     with pytest.raises(ValueError, match="location"):
         ideal_T_PS(plate, 2, len(xs), cc)
+
+
+def test_placement_tilt_pivots_about_the_plate_centre(en01):
+    from twin.perturbation import plate_centre_mm
+
+    plate, _ = en01
+    cfg = PerturbationConfig(placement=PlacementErrorConfig(pitch_deg=0.3, height_mm=0.05, x_mm=0.4))
+    centre = plate_centre_mm(plate)
+    T_err = sample_placement_error(cfg, np.random.default_rng(4), centre)
+    c = np.array([*centre, 0.0, 1.0])
+    moved = T_err @ c
+    v = placement_error_vector(T_err, centre)
+    # the centre moves only by the translation error; the text corner swings with the tilt
+    np.testing.assert_allclose(moved[:3] - c[:3], [v["x_mm"], v["y_mm"], -v["height_mm"]], atol=1e-9)
+    corner = T_err @ np.array([0.0, 0.0, 0.0, 1.0])
+    assert abs(corner[2] - moved[2]) > 0.05
+    again = sample_placement_error(cfg, np.random.default_rng(4), centre)
+    np.testing.assert_array_equal(again, T_err)

@@ -1,0 +1,19 @@
+# braille-collect: scripted-expert demonstrations → a LeRobot-v3-layout dataset.
+#   braille-collect                                          # default: the paper's design, 4 shards, then merge
+#   braille-collect experiment=quick out_dir=outputs/quick   # a few groups in seconds
+#   braille-collect -m shard=0,1,2,3 hydra/launcher=joblib   # shards in parallel processes (last one merges)
+#   braille-collect -m shard=0,1 n_shards=2 hydra/launcher=submitit_local
+#   braille-collect merge=true                               # merge finished shards
+#   braille-collect validate=outputs/collect/dataset         # check a dataset or a shard folder
+defaults:
+  - collect_schema
+  - experiment: default
+  - perturbation: paper
+  - override hydra/launcher: basic
+  - _self_
+
+out_dir: outputs/collect
+seed: 0
+shard: null
+merge: false
+validate: null

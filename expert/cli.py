@@ -1,0 +1,93 @@
+"""``braille-collect``: scripted-expert demonstrations → a dataset in the LeRobot v3.0 layout.
+
+    braille-collect                                          # the paper's design: 4 shards here, then merge
+    braille-collect experiment=quick out_dir=outputs/quick   # a few groups in seconds
+    braille-collect -m shard=0,1,2,3 hydra/launcher=joblib   # shards in parallel processes; the last one merges
+    braille-collect -m shard=0,1 n_shards=2 hydra/launcher=submitit_local
+    braille-collect merge=true                               # merge the finished shards of out_dir
+    braille-collect validate=outputs/collect/dataset         # or validate=outputs/collect (shards)
+    python -m expert experiment=quick seed=3
+
+Re-running the same command resumes: finished shards and groups are skipped.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+from expert.config import CollectAppConfig
+from expert.dataset import validate_dataset
+from expert.factory import PAPER, collect_shard, merge, summarise, try_merge_when_complete, validate_shards
+from plates.hydra_app import to_object
+
+log = logging.getLogger(__name__)
+
+
+def _root(out_dir: str) -> Path:
+    p = Path(out_dir)
+    return p if p.is_absolute() else Path.cwd() / p
+
+
+def run(cfg: CollectAppConfig) -> int:
+    """Do what the config asks; returns the process exit status."""
+    if cfg.validate is not None:
+        target = _root(cfg.validate)
+        if (target / "meta" / "info.json").is_file():
+            problems = validate_dataset(target)
+        elif (target / "shards").is_dir():
+            problems = validate_shards(target, cfg.n_shards)
+        else:
+            problems = [f"{target}: neither a dataset (meta/info.json) nor a collection folder (shards/)"]
+        for p in problems:
+            print(f"INVALID: {p}", file=sys.stderr)
+        if not problems:
+            print(f"valid: {target}")
+        return 1 if problems else 0
+    root = _root(cfg.out_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if cfg.merge:
+        path = merge(cfg, root)
+    elif cfg.shard is not None:
+        collect_shard(cfg, root, cfg.shard)
+        path = try_merge_when_complete(cfg, root)
+        if path is None:
+            print(f"shard {cfg.shard} complete in {root}; the dataset is merged when all {cfg.n_shards} shards are")
+            return 0
+    else:
+        for s in range(cfg.n_shards):
+            collect_shard(cfg, root, s)
+        path = merge(cfg, root)
+    summary = summarise(root, round(time.perf_counter() - t0, 2))
+    ours = summary["ours"]
+    print(f"dataset: {path}")
+    print(f"groups {ours['groups']} (paper {PAPER['groups']}), images {ours['images']} ({PAPER['images']}), "
+          f"accepted {ours['accepted']} ({PAPER['accepted']}), rejected {ours['rejected']} ({PAPER['rejected']}), "
+          f"images/group {ours['images_per_group']} ({PAPER['images'] / PAPER['groups']:.2f}), "
+          f"groups given up {ours['unaccepted_groups']}")
+    print(f"summary: {root / 'summary.json'}")
+    log.info("summary %s", json.dumps(summary))
+    return 0
+
+
+@hydra.main(version_base="1.3", config_path="pkg://conf", config_name="collect")
+def _app(cfg: DictConfig) -> None:
+    status = run(to_object(cfg, CollectAppConfig))
+    if status:
+        raise SystemExit(status)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    _app()
+
+
+if __name__ == "__main__":
+    main()

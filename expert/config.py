@@ -1,0 +1,52 @@
+"""Structured configs of the expert and the dataset factory (schema of ``conf/collect.yaml``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hydra.core.config_store import ConfigStore
+
+from expert.design import DesignConfig
+from expert.expert import ExpertConfig
+from twin.config import TwinConfig
+from twin.perturbation import PerturbationConfig
+
+
+@dataclass
+class CollectAppConfig:
+    """``braille-collect``: collect demonstration shards, merge them, or validate a dataset.
+
+    ``shard=null`` collects every shard in this process and merges them; ``shard=i`` collects only
+    shard i of ``n_shards`` (for ``-m shard=0,1,...`` multiruns; the last shard to finish merges).
+    """
+
+    out_dir: str = "outputs/collect"
+    experiment: str = "default"
+    seed: int = 0
+    shard: int | None = None
+    n_shards: int = 4
+    merge: bool = False
+    validate: str | None = None
+    record: bool = True
+    record_depth: bool = False
+    progress: bool = True
+    design: DesignConfig = field(default_factory=DesignConfig)
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+    twin: TwinConfig = field(default_factory=TwinConfig)
+    perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+
+    def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ValueError(f"seed={self.seed}: must be >= 0")
+        if not 1 <= self.n_shards <= 4096:
+            raise ValueError(f"n_shards={self.n_shards}: allowed 1..4096")
+        if self.shard is not None and not 0 <= self.shard < self.n_shards:
+            raise ValueError(f"shard={self.shard}: allowed 0..{self.n_shards - 1} (n_shards={self.n_shards}) or null")
+
+
+def register_configs() -> None:
+    """Register the schema."""
+    ConfigStore.instance().store(name="collect_schema", node=CollectAppConfig)
+
+
+register_configs()

@@ -1,0 +1,338 @@
+"""The exported dataset: LeRobot v3.0 layout written with pyarrow, its reader and its validator.
+
+Layout (``<dataset>/``)::
+
+    meta/info.json                          codebase_version "v3.0", fps, features, totals, splits, paths
+    meta/stats.json                         per-feature mean/std/min/max/count; "normaliser_s" (below)
+    meta/tasks.parquet                      task_index, task
+    meta/episodes/chunk-000/file-000.parquet  one row per episode (= demonstration group)
+    meta/provenance.json                    resolved config, seeds, git commit, package versions, plates
+    meta/checksums.json                     sha256 of every parquet file
+    data/chunk-000/file-000.parquet         one row per frame (= contact attempt)
+    extras/unaccepted/file-000.parquet      frames of groups the expert gave up on (not episodes)
+
+Frame features (names contain no ``/``; all poses in the robot base frame B, mm and degrees):
+
+=============================== ================ ==========================================================
+feature                         dtype / shape    meaning
+=============================== ================ ==========================================================
+``observation.image``           image 400×700×1  the paper's 8-bit tactile image, lossless PNG bytes
+``observation.state``           float32 (6)      commanded contact pose u = [x, y, z, roll, pitch, yaw]
+``action``                      float32 (6)      Δu* = u* − u_t (0 for the accepted attempt); yaw always 0
+``quality``                     float32          q*: 1 for the accepted attempt of a group, else 0
+``observation.pose_measured``   float32 (16)     measured T_BS (row-major 4 × 4, mm)
+``defects``                     int32 (5)        missing, incomplete, merged, deformed, spurious counts
+``plate_id`` ``split``          string           the plate and its split
+``line`` ``location`` ``attempt`` int32          line index, location index on the line, attempt index
+``collection``                  int32            design collection (one plate placement)
+``seed``                        int64            the run's seed
+``sim.T_PS``                    float64 (16)     true sensor pose in the plate frame (re-renders the frame)
+``sim.noise_window``            int32 (3)        camera-noise window (bank, row, col) of the frame
+``sim.force_n``                 float32          contact force (N)
+``timestamp`` ``frame_index`` ``episode_index`` ``index`` ``task_index``   LeRobot's bookkeeping
+=============================== ================ ==========================================================
+
+Episode rows add ``x_mm`` (window centre in P), ``u_star``, ``placement_error`` (x, y, height mm;
+roll, pitch, yaw deg) and LeRobot's ``length``, ``dataset_from_index``, ``dataset_to_index``,
+``data/chunk_index``, ``data/file_index``. ``stats.json["normaliser_s"]`` is the per-component
+standard deviation of Δu* over the *rejected training* frames: the paper's normaliser s.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+CODEBASE_VERSION = "v3.0"
+DATA_FILE = "data/chunk-000/file-000.parquet"
+EPISODES_FILE = "meta/episodes/chunk-000/file-000.parquet"
+TASKS_FILE = "meta/tasks.parquet"
+UNACCEPTED_FILE = "extras/unaccepted/file-000.parquet"
+TASK = "establish a readable tactile contact on the Braille line"
+POSE_NAMES = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg"]
+DEFECT_NAMES = ["missing", "incomplete", "merged", "deformed", "spurious"]
+IMAGE_SHAPE = (400, 700, 1)
+
+IMAGE_TYPE = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
+FRAME_SCHEMA = pa.schema([
+    ("observation.image", IMAGE_TYPE),
+    ("observation.state", pa.list_(pa.float32(), 6)),
+    ("action", pa.list_(pa.float32(), 6)),
+    ("quality", pa.float32()),
+    ("observation.pose_measured", pa.list_(pa.float32(), 16)),
+    ("defects", pa.list_(pa.int32(), 5)),
+    ("plate_id", pa.string()),
+    ("split", pa.string()),
+    ("line", pa.int32()),
+    ("location", pa.int32()),
+    ("attempt", pa.int32()),
+    ("collection", pa.int32()),
+    ("seed", pa.int64()),
+    ("sim.T_PS", pa.list_(pa.float64(), 16)),
+    ("sim.noise_window", pa.list_(pa.int32(), 3)),
+    ("sim.force_n", pa.float32()),
+    ("timestamp", pa.float32()),
+    ("frame_index", pa.int64()),
+    ("episode_index", pa.int64()),
+    ("index", pa.int64()),
+    ("task_index", pa.int64()),
+])
+EPISODE_SCHEMA = pa.schema([
+    ("episode_index", pa.int64()),
+    ("tasks", pa.list_(pa.string())),
+    ("length", pa.int64()),
+    ("data/chunk_index", pa.int64()),
+    ("data/file_index", pa.int64()),
+    ("dataset_from_index", pa.int64()),
+    ("dataset_to_index", pa.int64()),
+    ("plate_id", pa.string()),
+    ("split", pa.string()),
+    ("line", pa.int32()),
+    ("location", pa.int32()),
+    ("collection", pa.int32()),
+    ("x_mm", pa.float64()),
+    ("u_star", pa.list_(pa.float32(), 6)),
+    ("placement_error", pa.list_(pa.float64(), 6)),
+])
+
+
+class DatasetError(ValueError):
+    """A dataset or shard that is missing, partial or corrupted (the message names it)."""
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """Lossless PNG of a uint8 image (deterministic bytes)."""
+    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def decode_png(data: bytes) -> np.ndarray:
+    """The uint8 ``(H, W)`` image from PNG bytes."""
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise DatasetError("an observation.image holds bytes that are not a PNG image")
+    return img
+
+
+def sha256(path: Path) -> str:
+    """Hex digest of a file."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_json(path: Path, obj) -> None:
+    """JSON with sorted keys (deterministic), atomically."""
+    atomic_write_bytes(path, (json.dumps(obj, indent=1, sort_keys=True, ensure_ascii=False) + "\n").encode())
+
+
+def table_bytes(table: pa.Table) -> bytes:
+    """Parquet bytes of a table (zstd, no statistics that depend on write time)."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd")
+    return sink.getvalue().to_pybytes()
+
+
+def atomic_write_table(path: Path, table: pa.Table) -> None:
+    """A parquet file, atomically."""
+    atomic_write_bytes(path, table_bytes(table))
+
+
+def read_table(path: Path, schema: pa.Schema | None = None) -> pa.Table:
+    """Read a parquet file, naming it in any error, and check its schema."""
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowInvalid) as exc:
+        raise DatasetError(f"{path}: unreadable parquet file (truncated or corrupted?): {exc}") from None
+    if schema is not None and not table.schema.equals(schema, check_metadata=False):
+        missing = [f.name for f in schema if f.name not in table.schema.names]
+        raise DatasetError(f"{path}: schema differs from the expected one (missing columns: {missing})")
+    return table
+
+
+def features() -> dict:
+    """``info.json["features"]`` in LeRobot's form."""
+    f = {
+        "observation.image": {"dtype": "image", "shape": list(IMAGE_SHAPE), "names": ["height", "width", "channel"]},
+        "observation.state": {"dtype": "float32", "shape": [6], "names": POSE_NAMES},
+        "action": {"dtype": "float32", "shape": [6], "names": POSE_NAMES},
+        "quality": {"dtype": "float32", "shape": [1], "names": None},
+        "observation.pose_measured": {"dtype": "float32", "shape": [16], "names": None},
+        "defects": {"dtype": "int32", "shape": [5], "names": DEFECT_NAMES},
+        "plate_id": {"dtype": "string", "shape": [1], "names": None},
+        "split": {"dtype": "string", "shape": [1], "names": None},
+        "sim.T_PS": {"dtype": "float64", "shape": [16], "names": None},
+        "sim.noise_window": {"dtype": "int32", "shape": [3], "names": ["bank", "row", "col"]},
+        "sim.force_n": {"dtype": "float32", "shape": [1], "names": None},
+    }
+    for name in ("line", "location", "attempt", "collection"):
+        f[name] = {"dtype": "int32", "shape": [1], "names": None}
+    for name in ("seed", "frame_index", "episode_index", "index", "task_index"):
+        f[name] = {"dtype": "int64", "shape": [1], "names": None}
+    f["timestamp"] = {"dtype": "float32", "shape": [1], "names": None}
+    return f
+
+
+def _vector_stats(values: np.ndarray) -> dict:
+    values = np.asarray(values, dtype=np.float64).reshape(len(values), -1)
+    if len(values) == 0:
+        return {"mean": [], "std": [], "min": [], "max": [], "count": [0]}
+    return {"mean": values.mean(0).tolist(), "std": values.std(0).tolist(), "min": values.min(0).tolist(),
+            "max": values.max(0).tolist(), "count": [len(values)]}
+
+
+def compute_stats(frames: pa.Table) -> dict:
+    """``stats.json``: per-feature statistics, image statistics and the normaliser s."""
+    stats = {}
+    for name in ("observation.state", "action", "quality", "observation.pose_measured", "defects", "sim.force_n"):
+        stats[name] = _vector_stats(np.array(frames.column(name).to_pylist(), dtype=np.float64))
+    # image mean/std over all pixels, scaled to [0, 1] as LeRobot does, shape (c, 1, 1)
+    total, total2, count = 0.0, 0.0, 0
+    lo, hi = 255, 0
+    for cell in frames.column("observation.image").to_pylist():
+        img = decode_png(cell["bytes"]).astype(np.float64) / 255.0
+        total += img.sum()
+        total2 += (img * img).sum()
+        count += img.size
+        lo, hi = min(lo, int(img.min() * 255)), max(hi, int(img.max() * 255))
+    mean = total / max(count, 1)
+    std = float(np.sqrt(max(total2 / max(count, 1) - mean * mean, 0.0)))
+    stats["observation.image"] = {"mean": [[[mean]]], "std": [[[std]]], "min": [[[lo / 255]]], "max": [[[hi / 255]]],
+                                  "count": [frames.num_rows]}
+    split = np.array(frames.column("split").to_pylist())
+    q = np.array(frames.column("quality").to_pylist())
+    act = np.array(frames.column("action").to_pylist(), dtype=np.float64).reshape(-1, 6)
+    rejected_train = act[(split == "train") & (q == 0)]
+    s = rejected_train.std(0) if len(rejected_train) else np.zeros(6)
+    stats["normaliser_s"] = {"names": POSE_NAMES, "values": s.tolist(), "count": len(rejected_train),
+                             "definition": "std of action (Δu*) over rejected training frames"}
+    return stats
+
+
+@dataclass
+class SplitArrays:
+    """One split as numpy arrays (N frames)."""
+
+    images: np.ndarray  # (N, 400, 700) uint8
+    state: np.ndarray  # (N, 6) float32, u
+    action: np.ndarray  # (N, 6) float32, Δu*
+    quality: np.ndarray  # (N,) float32, q*
+    episode_index: np.ndarray  # (N,) int64
+    pose_measured: np.ndarray  # (N, 4, 4) float32
+    defects: np.ndarray  # (N, 5) int32
+    plate_id: np.ndarray  # (N,) str
+
+
+class BrailleDataset:
+    """Read an exported dataset: ``BrailleDataset(path).split("train")`` → :class:`SplitArrays`."""
+
+    def __init__(self, path: str | Path, verify: bool = True):
+        self.root = Path(path)
+        info_path = self.root / "meta" / "info.json"
+        if not info_path.is_file():
+            raise DatasetError(f"{self.root}: not a dataset (no meta/info.json); build one with braille-collect")
+        if verify:
+            problems = validate_dataset(self.root)
+            if problems:
+                raise DatasetError(f"{self.root}: " + "; ".join(problems))
+        self.info = json.loads(info_path.read_text())
+        self.stats = json.loads((self.root / "meta" / "stats.json").read_text())
+        self.frames = read_table(self.root / DATA_FILE, FRAME_SCHEMA)
+        self.episodes = read_table(self.root / EPISODES_FILE, EPISODE_SCHEMA)
+
+    @property
+    def normaliser_s(self) -> np.ndarray:
+        """The paper's s: std of Δu* over rejected training frames (6,)."""
+        return np.array(self.stats["normaliser_s"]["values"], dtype=np.float32)
+
+    def split(self, name: str, with_images: bool = True) -> SplitArrays:
+        """All frames of a split (``train``, ``validation`` or ``test``)."""
+        if name not in self.info["splits"]:
+            raise ValueError(f"split={name!r}: allowed {sorted(self.info['splits'])}")
+        mask = np.array(self.frames.column("split").to_pylist()) == name
+        t = self.frames.filter(pa.array(mask))
+        images = (np.stack([decode_png(c["bytes"]) for c in t.column("observation.image").to_pylist()])
+                  if with_images and t.num_rows else np.zeros((0, 400, 700), np.uint8))
+        return SplitArrays(
+            images=images,
+            state=np.array(t.column("observation.state").to_pylist(), np.float32).reshape(-1, 6),
+            action=np.array(t.column("action").to_pylist(), np.float32).reshape(-1, 6),
+            quality=np.array(t.column("quality").to_pylist(), np.float32),
+            episode_index=np.array(t.column("episode_index").to_pylist(), np.int64),
+            pose_measured=np.array(t.column("observation.pose_measured").to_pylist(), np.float32).reshape(-1, 4, 4),
+            defects=np.array(t.column("defects").to_pylist(), np.int32).reshape(-1, 5),
+            plate_id=np.array(t.column("plate_id").to_pylist()),
+        )
+
+
+def validate_dataset(root: Path) -> list[str]:
+    """Problems of an exported dataset (empty list: valid): files, checksums, schema, counts, semantics."""
+    root = Path(root)
+    problems: list[str] = []
+    try:
+        info = json.loads((root / "meta" / "info.json").read_text())
+        sums = json.loads((root / "meta" / "checksums.json").read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        return [f"{root}: meta/info.json or meta/checksums.json missing or unreadable ({exc})"]
+    if info.get("codebase_version") != CODEBASE_VERSION:
+        found = info.get("codebase_version")
+        problems.append(f"meta/info.json codebase_version={found!r}, expected {CODEBASE_VERSION}")
+    for rel, digest in sorted(sums.items()):
+        p = root / rel
+        if not p.is_file():
+            problems.append(f"{rel}: missing")
+        elif sha256(p) != digest:
+            problems.append(f"{rel}: checksum mismatch (corrupted or partially written)")
+    if problems:
+        return problems
+    try:
+        frames = read_table(root / DATA_FILE, FRAME_SCHEMA)
+        episodes = read_table(root / EPISODES_FILE, EPISODE_SCHEMA)
+    except DatasetError as exc:
+        return [str(exc)]
+    if frames.num_rows != info["total_frames"] or episodes.num_rows != info["total_episodes"]:
+        problems.append(f"counts: {frames.num_rows} frames / {episodes.num_rows} episodes in the files, info.json says "
+                        f"{info['total_frames']} / {info['total_episodes']}")
+    ep = np.array(frames.column("episode_index").to_pylist())
+    idx = np.array(frames.column("index").to_pylist())
+    if len(idx) and not np.array_equal(idx, np.arange(len(idx))):
+        problems.append("data: the index column is not 0..N-1 in order")
+    q = np.array(frames.column("quality").to_pylist())
+    act = np.array(frames.column("action").to_pylist(), dtype=np.float64).reshape(-1, 6)
+    for row in episodes.to_pylist():
+        a, b = row["dataset_from_index"], row["dataset_to_index"]
+        if b - a != row["length"] or not np.all(ep[a:b] == row["episode_index"]):
+            problems.append(f"episode {row['episode_index']}: frame range [{a}, {b}) does not match its frames")
+            continue
+        if q[b - 1] != 1 or np.any(q[a : b - 1] != 0) or np.any(act[b - 1] != 0):
+            problems.append(f"episode {row['episode_index']}: q*/Δu* semantics violated (last frame must be the "
+                            "accepted one with Δu* = 0)")
+    return problems

@@ -1,0 +1,386 @@
+"""The dataset factory: shards of demonstration groups, crash-safe, resumable, merged into one dataset.
+
+Work is split by *collection* (one placement of one plate): shard i of n takes the collections whose
+index ≡ i (mod n). Every random draw comes from a seed derived from ``(seed, collection)`` for the
+placement and ``(seed, collection, line, location)`` for a group, and the robot starts every group
+from its rest pose, so a group's data depend neither on the sharding nor on what ran before it:
+resuming a shard, or collecting with another ``n_shards``, gives the same dataset byte for byte.
+
+On disk (``<out_dir>/``)::
+
+    shards/shard-003/groups/c005-l1-k07.parquet   one finished group (renamed into place when complete)
+    shards/shard-003/manifest.json               written last: the shard is complete (checksums of its groups)
+    shards/shard-003/recording-000.rrd           the rerun recording of that run of the shard
+    dataset/                                     the merged dataset (expert.dataset), renamed into place
+    summary.json                                 counts beside the paper's, timings
+
+A run killed at any moment leaves finished group files, possibly an orphaned ``*.tmp`` (ignored and
+removed), and no manifest; re-running skips finished shards and groups.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from expert.config import CollectAppConfig
+from expert.dataset import (
+    DATA_FILE,
+    EPISODES_FILE,
+    FRAME_SCHEMA,
+    TASK,
+    TASKS_FILE,
+    UNACCEPTED_FILE,
+    DatasetError,
+    atomic_write_json,
+    atomic_write_table,
+    compute_stats,
+    encode_png,
+    features,
+    read_table,
+    sha256,
+    validate_dataset,
+)
+from expert.design import Collection, collections, locations
+from expert.expert import GroupResult, ScriptedExpert
+from plates.cli import PlateRequest, build_plate
+from plates.config import PlateConfig
+from plates.corpus import corpus
+from plates.heightmap import height_map
+from plates.io import plate_to_dict
+from twin.inspector import DEFECTS, Inspector
+from twin.kinematics import pose_delta
+from twin.perturbation import placement_error_vector, plate_centre_mm, sample_placement_error
+from twin.recording import TwinRecorder
+from twin.world import TwinWorld
+
+log = logging.getLogger(__name__)
+GROUP_SCHEMA = FRAME_SCHEMA.append(pa.field("group.accepted", pa.bool_())) \
+    .append(pa.field("group.x_mm", pa.float64())) \
+    .append(pa.field("group.placement_error", pa.list_(pa.float64(), 6))) \
+    .append(pa.field("group.reason", pa.string()))
+PAPER = {"groups": 1040, "images": 2426, "accepted": 1040, "rejected": 1386}
+
+
+def shard_dir(root: Path, shard: int) -> Path:
+    """Folder of one shard."""
+    return root / "shards" / f"shard-{shard:03d}"
+
+
+def group_name(c: Collection, line: int, k: int) -> str:
+    """File name of a group."""
+    return f"c{c.index:03d}-l{line}-k{k:02d}.parquet"
+
+
+def _seed(*parts: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([int(p) for p in parts]))
+
+
+def _plate(plate_id: str):
+    e = corpus().get(plate_id)
+    if e is None:
+        raise ValueError(f"design: plate {plate_id!r} is not a corpus plate ({list(corpus())})")
+    plate = build_plate(PlateRequest(e.plate_id, e.language, list(e.lines)), PlateConfig(language=e.language))
+    return plate, height_map(plate)
+
+
+def group_table(g: GroupResult, c: Collection, seed: int, placement: dict) -> pa.Table:
+    """The rows of one group (frames, plus the group columns the merge needs)."""
+    n = len(g.attempts)
+    u_star = g.u_star if g.accepted else None
+    rows = {name: [] for name in GROUP_SCHEMA.names}
+    perr = [placement[k] for k in ("x_mm", "y_mm", "height_mm", "roll_deg", "pitch_deg", "yaw_deg")]
+    for t, a in enumerate(g.attempts):
+        last = t == n - 1
+        if u_star is None:
+            action = [float("nan")] * 6
+        else:
+            action = [0.0] * 6 if last else pose_delta(a.u, u_star).tolist()
+        r = a.result
+        rows["observation.image"].append({"bytes": encode_png(r.frame.image), "path": None})
+        rows["observation.state"].append(np.asarray(a.u, np.float32).tolist())
+        rows["action"].append(action)
+        rows["quality"].append(1.0 if (g.accepted and last) else 0.0)
+        rows["observation.pose_measured"].append(r.T_BS_measured.astype(np.float32).ravel().tolist())
+        rows["defects"].append([a.inspection.counts[d] for d in DEFECTS])
+        rows["plate_id"].append(g.plate_id)
+        rows["split"].append(c.split)
+        rows["line"].append(g.line)
+        rows["location"].append(g.location)
+        rows["attempt"].append(t)
+        rows["collection"].append(c.index)
+        rows["seed"].append(seed)
+        rows["sim.T_PS"].append(r.T_PS_true.ravel().tolist())
+        rows["sim.noise_window"].append(list(r.frame.noise_window))
+        rows["sim.force_n"].append(r.frame.force_n)
+        rows["timestamp"].append(float(t))
+        rows["frame_index"].append(t)
+        rows["episode_index"].append(-1)  # assigned at merge
+        rows["index"].append(-1)
+        rows["task_index"].append(0)
+        rows["group.accepted"].append(g.accepted)
+        rows["group.x_mm"].append(g.x_mm)
+        rows["group.placement_error"].append(perr)
+        rows["group.reason"].append(g.reason)
+    return pa.table(rows, schema=GROUP_SCHEMA)
+
+
+def collect_shard(cfg: CollectAppConfig, root: Path, shard: int) -> dict:
+    """Collect (or finish) one shard; returns its manifest."""
+    sdir = shard_dir(root, shard)
+    manifest_path = sdir / "manifest.json"
+    if manifest_path.is_file():
+        log.info("shard %d already complete: %s", shard, manifest_path)
+        return json.loads(manifest_path.read_text())
+    gdir = sdir / "groups"
+    gdir.mkdir(parents=True, exist_ok=True)
+    for tmp in gdir.glob(".*.tmp"):  # left by a killed run
+        tmp.unlink()
+    work = [c for c in collections(cfg.design) if c.index % cfg.n_shards == shard]
+    todo = [(c, line, k) for c in work for line in cfg.design.lines for k in range(cfg.design.locations_per_line)]
+    done = {p.name for p in gdir.glob("*.parquet")}
+    t0 = time.perf_counter()
+    runs = len(list(sdir.glob("recording-*.rrd")))
+    recorder = (TwinRecorder(sdir / f"recording-{runs:03d}.rrd", recording_id=f"collect-seed{cfg.seed}-shard{shard}"
+                             f"-run{runs}") if cfg.record else None)
+    tc = cfg.twin
+    s = tc.sensor
+    inspector = Inspector(tc.inspector, s.width_px, s.height_px, s.width_mm, s.height_mm)
+    expert = ScriptedExpert(cfg.expert, tc.contact, inspector)
+    counts = {"groups": 0, "images": 0, "accepted": 0, "unaccepted": 0, "resumed": 0}
+    bar = tqdm(total=len(todo), desc=f"shard {shard}", unit="group", disable=not cfg.progress)
+    with TwinWorld(tc.world, tc.sensor, tc.contact, cfg.perturbation, noise_seed=cfg.seed) as world:
+        for c in work:
+            remaining = [(line, k) for (cc, line, k) in todo if cc is c and group_name(c, line, k) not in done]
+            skipped = cfg.design.locations_per_line * len(cfg.design.lines) - len(remaining)
+            counts["resumed"] += skipped
+            bar.update(skipped)
+            if not remaining:
+                continue
+            plate, hm = _plate(c.plate_id)
+            centre = plate_centre_mm(plate)
+            T_err = sample_placement_error(cfg.perturbation, _seed(cfg.seed, c.index, 1 << 20), centre)
+            T_BP = world.place_plate(plate, hm, T_err)
+            placement = placement_error_vector(T_err, centre)
+            if recorder is not None:
+                recorder.log_plate(plate, T_BP, name=f"plate_c{c.index:03d}")
+            for line, k in remaining:
+                xs = locations(plate, line, cfg.design.locations_per_line, tc.contact.window_width_mm)
+                rng = _seed(cfg.seed, c.index, line, k)
+                world.rng = rng
+                world.reset_robot()
+                group = expert.solve(world, plate, line, k, float(xs[k]), rng)
+                atomic_write_table(gdir / group_name(c, line, k), group_table(group, c, cfg.seed, placement))
+                counts["groups"] += 1
+                counts["images"] += len(group.attempts)
+                counts["accepted" if group.accepted else "unaccepted"] += 1
+                if recorder is not None:
+                    for t, a in enumerate(group.attempts):
+                        recorder.log_press(a.result, a.inspection,
+                                           f"{c.plate_id} c{c.index} l{line} k{k} t{t}", world.robot, world.client,
+                                           depth=cfg.record_depth)
+                bar.update(1)
+                bar.set_postfix(accept=f"{counts['accepted'] / max(counts['groups'], 1):.0%}",
+                                img_per_group=f"{counts['images'] / max(counts['groups'], 1):.2f}")
+    bar.close()
+    if recorder is not None:
+        recorder.close()
+    files = sorted(p.name for p in gdir.glob("*.parquet"))
+    expected = sorted(group_name(c, line, k) for c, line, k in todo)
+    if files != expected:
+        raise DatasetError(f"shard {shard}: {len(set(expected) - set(files))} group file(s) missing after collection")
+    manifest = {
+        "shard": shard, "n_shards": cfg.n_shards, "seed": cfg.seed, "collections": [c.index for c in work],
+        "groups": {name: sha256(gdir / name) for name in files},
+        "this_run": counts, "seconds": round(time.perf_counter() - t0, 3),
+    }
+    atomic_write_json(manifest_path, manifest)
+    return manifest
+
+
+def validate_shards(root: Path, n_shards: int) -> list[str]:
+    """Problems of the shards of a collection root: missing or partial shards, corrupted group files."""
+    problems = []
+    for s in range(n_shards):
+        sdir = shard_dir(root, s)
+        mpath = sdir / "manifest.json"
+        if not mpath.is_file():
+            n = len(list((sdir / "groups").glob("*.parquet"))) if sdir.is_dir() else 0
+            problems.append(f"shard {s} ({sdir}): partial — no manifest.json ({n} group file(s) so far); "
+                            "re-run it to finish" if sdir.is_dir() else f"shard {s} ({sdir}): missing")
+            continue
+        m = json.loads(mpath.read_text())
+        for name, digest in m["groups"].items():
+            p = sdir / "groups" / name
+            if not p.is_file():
+                problems.append(f"shard {s}: group file {name} missing")
+            elif sha256(p) != digest:
+                problems.append(f"shard {s}: group file {name} corrupted (checksum mismatch)")
+    return problems
+
+
+def _versions() -> dict:
+    out = {"python": platform.python_version()}
+    for pkg in ("braille-twin", "numpy", "pybullet", "opencv-python-headless", "pyarrow", "rerun-sdk", "trimesh",
+                "hydra-core", "scipy"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    from plates.translate import liblouis_version
+
+    out["liblouis"] = liblouis_version()
+    return out
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
+                              cwd=Path(__file__).resolve().parent).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def merge(cfg: CollectAppConfig, root: Path) -> Path:
+    """Merge all complete shards into ``<root>/dataset`` (atomically); returns its path."""
+    problems = validate_shards(root, cfg.n_shards)
+    if problems:
+        raise DatasetError("cannot merge: " + "; ".join(problems))
+    parts = []
+    for s in range(cfg.n_shards):
+        gdir = shard_dir(root, s) / "groups"
+        parts += [read_table(p) for p in sorted(gdir.glob("*.parquet"))]
+    if not parts:
+        raise DatasetError(f"cannot merge: no group files under {root / 'shards'}")
+    table = pa.concat_tables(parts)
+    order = np.lexsort((np.array(table.column("attempt").to_pylist()), np.array(table.column("location").to_pylist()),
+                        np.array(table.column("line").to_pylist()), np.array(table.column("collection").to_pylist())))
+    table = table.take(pa.array(order))
+    accepted = np.array(table.column("group.accepted").to_pylist())
+    frames = table.filter(pa.array(accepted))
+    unaccepted = table.filter(pa.array(~accepted)).select(FRAME_SCHEMA.names)
+    # episodes: consecutive frames of one (collection, line, location)
+    keys = list(zip(*(frames.column(n).to_pylist() for n in ("collection", "line", "location")), strict=True))
+    starts = [i for i in range(len(keys)) if i == 0 or keys[i] != keys[i - 1]]
+    ends = [*starts[1:], len(keys)]
+    ep_index = np.zeros(len(keys), np.int64)
+    for e, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        ep_index[a:b] = e
+    frames = frames.set_column(frames.schema.get_field_index("episode_index"), "episode_index", pa.array(ep_index))
+    frames = frames.set_column(frames.schema.get_field_index("index"), "index", pa.array(np.arange(len(keys))))
+    episodes_rows = []
+    cols = {n: frames.column(n).to_pylist() for n in ("plate_id", "split", "line", "location", "collection",
+                                                      "group.x_mm", "group.placement_error", "observation.state")}
+    for e, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        episodes_rows.append({
+            "episode_index": e, "tasks": [TASK], "length": b - a, "data/chunk_index": 0, "data/file_index": 0,
+            "dataset_from_index": a, "dataset_to_index": b, "plate_id": cols["plate_id"][a], "split": cols["split"][a],
+            "line": cols["line"][a], "location": cols["location"][a], "collection": cols["collection"][a],
+            "x_mm": cols["group.x_mm"][a], "u_star": cols["observation.state"][b - 1],
+            "placement_error": cols["group.placement_error"][a],
+        })
+    from expert.dataset import EPISODE_SCHEMA
+
+    episodes = pa.Table.from_pylist(episodes_rows, schema=EPISODE_SCHEMA)
+    frames = frames.select(FRAME_SCHEMA.names)
+    splits = {}
+    for split in ("train", "validation", "test"):
+        idx = [i for i, r in enumerate(episodes_rows) if r["split"] == split]
+        if idx:
+            splits[split] = f"{idx[0]}:{idx[-1] + 1}"
+    info = {
+        "codebase_version": "v3.0", "robot_type": "xarm7_g1ws_twin", "fps": 1, "total_episodes": len(episodes_rows),
+        "total_frames": frames.num_rows, "total_tasks": 1, "chunks_size": 1000, "data_files_size_in_mb": 100,
+        "video_files_size_in_mb": 500, "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+        "video_path": None, "splits": splits, "features": features(),
+        "unaccepted_groups": len({k for k in zip(*(unaccepted.column(n).to_pylist()
+                                                  for n in ("collection", "line", "location")), strict=True)}),
+    }
+    plates = sorted(set(cols["plate_id"]) | set(unaccepted.column("plate_id").to_pylist()))
+    provenance = {
+        "config": OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True),
+        "seed": cfg.seed, "seeding": "placement: SeedSequence([seed, collection, 2**20]); group: SeedSequence([seed, "
+        "collection, line, location]); sensor noise bank: seed",
+        "git_commit": _git_commit(), "versions": _versions(),
+        "plates": {pid: plate_to_dict(_plate(pid)[0]) for pid in plates},
+        "re_render": "twin.sensor.TactileSensor(config.twin.sensor, noise_seed=seed).render(height_map(plate), "
+        "sim.T_PS, None, noise_window=sim.noise_window).image == observation.image",
+    }
+    tmp = Path(tempfile.mkdtemp(prefix=".dataset.", suffix=".tmp", dir=root))
+    try:
+        tmp.chmod(0o755)
+        atomic_write_table(tmp / DATA_FILE, frames)
+        atomic_write_table(tmp / EPISODES_FILE, episodes)
+        atomic_write_table(tmp / TASKS_FILE, pa.table({"task": [TASK], "task_index": pa.array([0], pa.int64())}))
+        atomic_write_table(tmp / UNACCEPTED_FILE, unaccepted)
+        atomic_write_json(tmp / "meta" / "info.json", info)
+        atomic_write_json(tmp / "meta" / "stats.json", compute_stats(frames))
+        atomic_write_json(tmp / "meta" / "provenance.json", provenance)
+        sums = {rel: sha256(tmp / rel) for rel in (DATA_FILE, EPISODES_FILE, TASKS_FILE, UNACCEPTED_FILE)}
+        atomic_write_json(tmp / "meta" / "checksums.json", sums)
+        problems = validate_dataset(tmp)
+        if problems:
+            raise DatasetError("merged dataset failed validation: " + "; ".join(problems))
+        final = root / "dataset"
+        if final.exists():
+            old = root / ".dataset.old"
+            shutil.rmtree(old, ignore_errors=True)
+            final.rename(old)
+            tmp.rename(final)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return root / "dataset"
+
+
+def summarise(root: Path, seconds: float | None = None) -> dict:
+    """``summary.json``: counts of the merged dataset beside the paper's, and timings."""
+    ds = root / "dataset"
+    info = json.loads((ds / "meta" / "info.json").read_text())
+    frames = read_table(ds / DATA_FILE)
+    q = np.array(frames.column("quality").to_pylist())
+    split = np.array(frames.column("split").to_pylist())
+    ours = {"groups": info["total_episodes"], "images": info["total_frames"], "accepted": int((q == 1).sum()),
+            "rejected": int((q == 0).sum()), "unaccepted_groups": info["unaccepted_groups"]}
+    ours["images_per_group"] = round(ours["images"] / max(ours["groups"], 1), 3)
+    per_split = {s: {"groups": int(((split == s) & (q == 1)).sum()), "images": int((split == s).sum())}
+                 for s in ("train", "validation", "test")}
+    summary = {"ours": ours, "paper": PAPER | {"images_per_group": round(2426 / 1040, 3)}, "splits": per_split,
+               "dataset": str(ds), "seconds": seconds}
+    atomic_write_json(root / "summary.json", summary)
+    return summary
+
+
+def try_merge_when_complete(cfg: CollectAppConfig, root: Path) -> Path | None:
+    """After a shard of a multirun: merge if every shard is complete and nobody else is merging."""
+    if validate_shards(root, cfg.n_shards):
+        return None
+    lock = root / ".merge.lock"
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return None
+    try:
+        os.close(fd)
+        return merge(cfg, root)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+__all__ = ["collect_shard", "merge", "summarise", "try_merge_when_complete", "validate_shards"]

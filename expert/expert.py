@@ -42,12 +42,12 @@ class ExpertConfig:
     patience: int = 6
     position_step_mm: float = 0.05
     angle_step_deg: float = 0.05
-    gain_min: float = 0.7
-    gain_max: float = 1.0
+    gain_min: float = 0.5
+    gain_max: float = 0.9
     overshoot_prob: float = 0.1
     overshoot_gain_max: float = 1.35
-    perception_noise_mm: float = 0.04
-    perception_noise_deg: float = 0.04
+    perception_noise_mm: float = 0.06
+    perception_noise_deg: float = 0.08
     perturb_first_attempt: bool = True
 
     def __post_init__(self) -> None:

@@ -33,3 +33,15 @@ def en01():
     e = corpus()["en01"]
     p = make_plate(e.lines, plate_id="en01")
     return p, height_map(p)
+
+
+@pytest.fixture(scope="session")
+def quick_dataset(tmp_path_factory):
+    """A real ``experiment=quick`` collection (9 groups), shared by the expert and learn tests."""
+    from expert.cli import run
+    from tests.expert.conftest import collect_config
+
+    root = tmp_path_factory.mktemp("quick")
+    cfg = collect_config(f"out_dir={root}", "record=true")
+    assert run(cfg) == 0
+    return root, cfg

@@ -7,5 +7,5 @@
 name: paper
 distribution: normal
 placement: {height_mm: 0.05, roll_deg: 0.1, pitch_deg: 0.1, x_mm: 0.5, y_mm: 0.4, yaw_deg: 0.2}
-press: {depth_mm: 0.08, roll_deg: 0.3, pitch_deg: 0.3, x_mm: 0.3, y_mm: 0.3}
+press: {depth_mm: 0.1, roll_deg: 0.4, pitch_deg: 0.4, x_mm: 0.4, y_mm: 0.4}
 robot: {repeatability_mm: 0.1, encoder_noise_rad: 2.0e-5}

@@ -1,4 +1,3 @@
-import pytest
 from hydra import compose, initialize_config_module
 
 from expert.config import CollectAppConfig
@@ -9,13 +8,3 @@ def collect_config(*overrides) -> CollectAppConfig:
     with initialize_config_module(config_module="conf", version_base="1.3"):
         return to_object(compose("collect", overrides=["experiment=quick", "progress=false", "record=false",
                                                        *overrides]), CollectAppConfig)
-
-
-@pytest.fixture(scope="session")
-def quick_dataset(tmp_path_factory):
-    from expert.cli import run
-
-    root = tmp_path_factory.mktemp("quick")
-    cfg = collect_config(f"out_dir={root}", "record=true")
-    assert run(cfg) == 0
-    return root, cfg

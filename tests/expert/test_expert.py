@@ -71,3 +71,13 @@ def test_collect_config_profiles_and_errors():
         collect_config("shard=5")
     with pytest.raises(ValueError, match="expert.patience"):
         collect_config("expert.patience=0")
+
+
+def test_launcher_configs_compose():
+    from hydra import compose, initialize_config_module
+
+    with initialize_config_module(config_module="conf", version_base="1.3"):
+        for launcher, target in [("joblib", "JoblibLauncher"), ("submitit_local", "LocalLauncher"),
+                                 ("submitit_slurm_cluster", "SlurmLauncher")]:
+            cfg = compose("collect", overrides=[f"hydra/launcher={launcher}"], return_hydra_config=True)
+            assert cfg.hydra.launcher._target_.endswith(target)

@@ -1,0 +1,60 @@
+"""Checkpoints: weights plus everything needed to use or resume them, loaded with ``weights_only=True``.
+
+Content (plain types and tensors only, so the safe unpickler accepts it): ``format``, ``model``
+(state dict), ``optimizer`` (state dict), ``epoch``, ``best_val_loss``, ``config`` (the resolved
+train config as a dict), ``s`` (the normaliser, list), ``components``, ``input_size``,
+``rng`` (torch CPU RNG state, numpy sampler seed), ``versions``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+
+FORMAT = "braille-twin/policy@1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, corrupt or does not fit the run."""
+
+
+def save(path: Path, payload: dict) -> None:
+    """Write atomically (temporary file + rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save({"format": FORMAT, **payload}, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load(path: str | Path) -> dict:
+    """Read a checkpoint safely.
+
+    Raises:
+        CheckpointError: missing file, not a checkpoint (corrupt or foreign), or another format.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"checkpoint {p}: no such file (train one with braille-train)")
+    try:
+        data = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for truncated/foreign files
+        raise CheckpointError(f"checkpoint {p}: unreadable ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {p}: not a {FORMAT} checkpoint")
+    return data
+
+
+def check_compatible(data: dict, components: list[str], input_size: list[int], path: str | Path) -> None:
+    """Raise :class:`CheckpointError` if the checkpoint was trained for other components or input size."""
+    if list(data["components"]) != list(components) or list(data["input_size"]) != list(input_size):
+        raise CheckpointError(
+            f"checkpoint {path}: trained for components {data['components']} at input {data['input_size']}, "
+            f"but this run uses {list(components)} at {list(input_size)}")

@@ -1,0 +1,43 @@
+"""``braille-train``: train the Multi-Head policy and reproduce Table I on the held-out test plates.
+
+    braille-train                                   # train=cpu on outputs/collect/dataset
+    braille-train dataset=outputs/quick/dataset train.epochs=2 out_dir=outputs/train-quick
+    braille-train train=paper                       # 700 × 400, 50 epochs, batch 16 (CUDA when available)
+    braille-train resume=outputs/train/last.pt      # continue an interrupted run
+    python -m learn train.pretrained=/path/to/resnet18-f37072fd.pth
+
+Writes ``policy.pt`` (lowest validation joint loss), ``last.pt``, ``curves.csv``, ``curves.png``,
+``train.rrd`` (scalars), ``table1.json`` and ``table1.md``.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import hydra
+from omegaconf import DictConfig
+
+from learn.config import TrainAppConfig
+from learn.train import train
+from plates.hydra_app import output_dir, to_object
+
+log = logging.getLogger(__name__)
+
+
+@hydra.main(version_base="1.3", config_path="pkg://conf", config_name="train")
+def _app(cfg: DictConfig) -> None:
+    app = to_object(cfg, TrainAppConfig)
+    out = output_dir(app.out_dir)
+    result = train(app, out)
+    print((out / "table1.md").read_text())
+    print(f"best epoch {result['best_epoch']}/{result['epochs']} on {result['device']}; wrote {out / 'policy.pt'}, "
+          f"{out / 'table1.json'}, {out / 'curves.png'}")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    _app()
+
+
+if __name__ == "__main__":
+    main()

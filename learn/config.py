@@ -1,0 +1,74 @@
+"""Structured configs of policy training (schema of ``conf/train.yaml``; profiles in ``conf/train/``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hydra.core.config_store import ConfigStore
+
+from expert.dataset import POSE_NAMES
+
+
+@dataclass
+class TrainConfig:
+    """Model, loss and schedule (``train=cpu`` default, ``train=paper`` for a GPU)."""
+
+    profile: str = "cpu"
+    input_size: list[int] = field(default_factory=lambda: [224, 128])  # width, height (px)
+    components: list[str] = field(default_factory=lambda: ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"])
+    epochs: int = 8
+    batch_size: int = 16
+    lr: float = 1e-4
+    weight_decay: float = 1e-4
+    beta: float = 1.0
+    lambda_q: float = 1.0
+    lambda_u: float = 1.0
+    tau_q: float = 0.8
+    pretrained: str | None = "imagenet"  # "imagenet" (torch hub cache, if present), a file path, or null
+    device: str = "auto"
+    threads: int = 0  # torch intra-op threads on the CPU (0: all cores)
+    max_batches_per_epoch: int | None = None
+
+    def __post_init__(self) -> None:
+        if len(self.input_size) != 2 or not all(16 <= v <= 2048 for v in self.input_size):
+            raise ValueError(f"train.input_size={list(self.input_size)}: expected [width, height], each 16..2048 px")
+        bad = [c for c in self.components if c not in POSE_NAMES]
+        if bad or not self.components or len(set(self.components)) != len(self.components):
+            raise ValueError(f"train.components={list(self.components)}: distinct names from {POSE_NAMES}")
+        if not 1 <= self.epochs <= 1000:
+            raise ValueError(f"train.epochs={self.epochs}: allowed 1..1000")
+        if not 2 <= self.batch_size <= 4096:
+            raise ValueError(f"train.batch_size={self.batch_size}: allowed 2..4096")
+        for name in ("lr", "weight_decay", "beta"):
+            if not 0 < getattr(self, name) < 10:
+                raise ValueError(f"train.{name}={getattr(self, name)}: allowed 0 < value < 10")
+        if not 0 < self.tau_q < 1:
+            raise ValueError(f"train.tau_q={self.tau_q}: allowed 0 < value < 1")
+        if self.device not in ("auto", "cpu", "cuda") and not self.device.startswith("cuda:"):
+            raise ValueError(f"train.device={self.device!r}: allowed auto, cpu, cuda, cuda:N")
+
+
+@dataclass
+class TrainAppConfig:
+    """``braille-train``: train on an exported dataset, evaluate on its test split (Table I)."""
+
+    out_dir: str | None = None
+    dataset: str = "outputs/collect/dataset"
+    experiment: str = "default"
+    seed: int = 0
+    resume: str | None = None  # a policy.pt / last.pt to continue from
+    record: bool = True
+    progress: bool = True
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ValueError(f"seed={self.seed}: must be >= 0")
+
+
+def register_configs() -> None:
+    """Register the schema."""
+    ConfigStore.instance().store(name="train_schema", node=TrainAppConfig)
+
+
+register_configs()

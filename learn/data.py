@@ -1,0 +1,102 @@
+"""Torch datasets over the exported demonstrations, the paper's preprocessing and a group-balanced sampler."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset, Sampler
+
+from expert.dataset import POSE_NAMES, BrailleDataset, SplitArrays
+from twin.sensor import contrast_map
+
+
+def preprocess(image: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
+    """The paper's preprocessing: 2nd–98th percentile contrast mapping to 8 bits, then resize.
+
+    Args:
+        image: ``(H, W)`` uint8 tactile image.
+        input_size: ``(width, height)`` of the network input.
+
+    Returns:
+        ``(1, h, w)`` float32 in [0, 1].
+    """
+    mapped = contrast_map(image, 2.0, 98.0, 1.0)
+    w, h = input_size
+    if mapped.shape != (h, w):
+        mapped = cv2.resize(mapped, (w, h), interpolation=cv2.INTER_AREA)
+    return (mapped.astype(np.float32) / 255.0)[None]
+
+
+class TactileDataset(Dataset):
+    """One split as ``(image (1,h,w), q* (), Δu* (K,))`` samples; images are preprocessed once, up front."""
+
+    def __init__(self, arrays: SplitArrays, components: list[str], input_size: tuple[int, int]):
+        unknown = [c for c in components if c not in POSE_NAMES]
+        if unknown:
+            raise ValueError(f"train.components: unknown {unknown}; allowed {POSE_NAMES}")
+        cols = [POSE_NAMES.index(c) for c in components]
+        self.images = torch.from_numpy(np.stack([preprocess(im, input_size) for im in arrays.images])
+                                       if len(arrays.images) else np.zeros((0, 1, input_size[1], input_size[0]),
+                                                                           np.float32))
+        self.quality = torch.from_numpy(arrays.quality.astype(np.float32))
+        self.action = torch.from_numpy(arrays.action[:, cols].astype(np.float32))
+        self.groups = arrays.episode_index.copy()
+
+    def __len__(self) -> int:
+        return len(self.quality)
+
+    def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        return self.images[i], self.quality[i], self.action[i]
+
+    @classmethod
+    def from_path(cls, path: str, split: str, components: list[str], input_size: tuple[int, int]) -> TactileDataset:
+        """Load a split of an exported dataset."""
+        return cls(BrailleDataset(path).split(split), components, input_size)
+
+
+class GroupBalancedSampler(Sampler[list[int]]):
+    """Mini-batches drawn by demonstration group with ≈ 1:1 accepted:rejected.
+
+    Each batch takes ``batch_size // 2`` groups at random (without replacement within an epoch as
+    far as they last) and, from each, its accepted frame and one of its rejected frames when it has
+    any; groups without rejections contribute their accepted frame only, and the batch is topped up
+    with rejected frames from other groups so that it stays balanced. An epoch has
+    ``ceil(n_groups / (batch_size // 2))`` batches.
+    """
+
+    def __init__(self, quality: np.ndarray, groups: np.ndarray, batch_size: int, seed: int = 0):
+        if batch_size < 2:
+            raise ValueError(f"train.batch_size={batch_size}: must be >= 2 for balanced batches")
+        self.batch_size, self.seed, self.epoch = batch_size, seed, 0
+        self.accepted: dict[int, int] = {}
+        self.rejected: dict[int, list[int]] = {}
+        for i, (q, g) in enumerate(zip(quality, groups, strict=True)):
+            if q >= 0.5:
+                self.accepted[int(g)] = i
+            else:
+                self.rejected.setdefault(int(g), []).append(i)
+        self.group_ids = sorted(self.accepted)
+        self.all_rejected = [i for v in self.rejected.values() for i in v]
+
+    def __len__(self) -> int:
+        return math.ceil(len(self.group_ids) / max(1, self.batch_size // 2))
+
+    def set_epoch(self, epoch: int) -> None:
+        """Reseed for another epoch (deterministic per epoch)."""
+        self.epoch = epoch
+
+    def __iter__(self) -> Iterator[list[int]]:
+        rng = np.random.default_rng([self.seed, self.epoch])
+        order = rng.permutation(self.group_ids)
+        per = max(1, self.batch_size // 2)
+        for b in range(len(self)):
+            chosen = order[b * per : (b + 1) * per]
+            acc = [self.accepted[int(g)] for g in chosen]
+            rej = [int(rng.choice(self.rejected[int(g)])) for g in chosen if int(g) in self.rejected]
+            while len(rej) < len(acc) and self.all_rejected:
+                rej.append(int(rng.choice(self.all_rejected)))
+            yield acc + rej

@@ -1,0 +1,74 @@
+"""Offline evaluation metrics (paper Table I), pure numpy.
+
+* ``quality_f1`` / ``quality_error`` (%): the contact is predicted acceptable when q̂ ≥ τq; F1 of the
+  *acceptable* class and the misclassification rate over all test images;
+* ``pos_mae_mm``: mean absolute error of the position components (x, y, z) of Δû over rejected
+  contacts; ``roll_mae_deg`` / ``pitch_mae_deg`` likewise;
+* ``mean_r2``: the coefficient of determination of each corrected component over rejected
+  contacts, averaged over components.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+PAPER_TABLE1 = {"quality_f1": 92.8, "quality_error": 5.9, "pos_mae_mm": 0.20, "roll_mae_deg": 0.27,
+                "pitch_mae_deg": 0.29, "mean_r2": 0.76}
+HIGHER_IS_BETTER = {"quality_f1": True, "quality_error": False, "pos_mae_mm": False, "roll_mae_deg": False,
+                    "pitch_mae_deg": False, "mean_r2": True}
+
+
+def f1_and_error(q_hat: np.ndarray, q_true: np.ndarray, tau: float = 0.8) -> tuple[float, float]:
+    """F1 (%) of the acceptable class and classification error (%) at threshold τ."""
+    pred = np.asarray(q_hat) >= tau
+    true = np.asarray(q_true) >= 0.5
+    tp = int((pred & true).sum())
+    fp = int((pred & ~true).sum())
+    fn = int((~pred & true).sum())
+    f1 = 100.0 * 2 * tp / (2 * tp + fp + fn) if (2 * tp + fp + fn) else 0.0
+    err = 100.0 * float((pred != true).mean()) if len(true) else 0.0
+    return f1, err
+
+
+def r2(pred: np.ndarray, true: np.ndarray) -> float:
+    """Coefficient of determination of one component."""
+    ss_res = float(((true - pred) ** 2).sum())
+    ss_tot = float(((true - true.mean()) ** 2).sum())
+    return 1.0 - ss_res / ss_tot if ss_tot > 0 else float("nan")
+
+
+def table1(q_hat: np.ndarray, q_true: np.ndarray, du_pred: np.ndarray, du_true: np.ndarray,
+           components: list[str], tau: float = 0.8) -> dict:
+    """All Table I metrics; ``du_*`` are (N, K) in mm/deg over the components named."""
+    f1, err = f1_and_error(q_hat, q_true, tau)
+    rej = np.asarray(q_true) < 0.5
+    P, T = np.asarray(du_pred)[rej], np.asarray(du_true)[rej]
+    pos = [components.index(c) for c in ("x_mm", "y_mm", "z_mm") if c in components]
+    out = {"quality_f1": round(f1, 2), "quality_error": round(err, 2)}
+    out["pos_mae_mm"] = round(float(np.abs(P[:, pos] - T[:, pos]).mean()), 4) if pos and len(P) else None
+    for name, key in (("roll_deg", "roll_mae_deg"), ("pitch_deg", "pitch_mae_deg")):
+        out[key] = round(float(np.abs(P[:, components.index(name)] - T[:, components.index(name)]).mean()), 4) \
+            if name in components and len(P) else None
+    r2s = [r2(P[:, k], T[:, k]) for k in range(P.shape[1])] if len(P) else []
+    out["mean_r2"] = round(float(np.nanmean(r2s)), 4) if r2s and not np.all(np.isnan(r2s)) else None
+    out["per_component"] = {c: {"mae": round(float(np.abs(P[:, k] - T[:, k]).mean()), 4) if len(P) else None,
+                                "r2": None if not r2s or np.isnan(r2s[k]) else round(r2s[k], 4)}
+                            for k, c in enumerate(components)}
+    out["n_test_images"] = len(q_true)
+    out["n_rejected"] = int(rej.sum())
+    return out
+
+
+def table1_markdown(ours: dict, profile: str) -> str:
+    """``table1.md``: ours beside the paper's values."""
+    names = {"quality_f1": "Quality F1 (%)", "quality_error": "Quality error (%)", "pos_mae_mm": "Pos. MAE (mm)",
+             "roll_mae_deg": "Roll MAE (°)", "pitch_mae_deg": "Pitch MAE (°)", "mean_r2": "Mean R²"}
+    lines = [f"# Table I — offline evaluation on held-out plates ({profile})", "",
+             "| metric | paper | braille-twin | meets the paper |", "|---|---|---|---|"]
+    for key, label in names.items():
+        v = ours.get(key)
+        meets = "—" if v is None else ("yes" if (v >= PAPER_TABLE1[key] if HIGHER_IS_BETTER[key]
+                                                 else v <= PAPER_TABLE1[key]) else "no")
+        lines.append(f"| {label} | {PAPER_TABLE1[key]} | {'—' if v is None else v} | {meets} |")
+    lines += ["", f"{ours['n_test_images']} test images ({ours['n_rejected']} rejected)."]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,211 @@
+"""Training and offline evaluation of the Multi-Head policy (paper §IV-B, Table I).
+
+AdamW with the configured learning rate and weight decay; group-balanced mini-batches; the joint
+loss of :mod:`learn.loss`; after every epoch the *validation joint loss* over all validation frames
+decides the checkpoint kept as ``policy.pt`` (lowest wins). ``last.pt`` holds the latest epoch for
+resuming. A non-finite loss stops training with a message naming the epoch, the batch and its
+frames. Table I is computed on the test split with ``policy.pt``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import platform
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from expert.dataset import POSE_NAMES, BrailleDataset
+from learn import checkpoint
+from learn.config import TrainAppConfig, TrainConfig
+from learn.data import GroupBalancedSampler, TactileDataset
+from learn.loss import multi_head_loss
+from learn.metrics import table1, table1_markdown
+from learn.model import MultiHeadPolicy
+
+log = logging.getLogger(__name__)
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` → CUDA when available, else CPU."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"train.device={name!r}: CUDA is not available on this machine")
+    return torch.device(name)
+
+
+def normaliser(ds: BrailleDataset, components: list[str]) -> np.ndarray:
+    """The paper's s for the chosen components (a zero std — e.g. yaw — becomes 1)."""
+    s = ds.normaliser_s[[POSE_NAMES.index(c) for c in components]].astype(np.float32)
+    return np.where(s > 1e-9, s, 1.0).astype(np.float32)
+
+
+def _batches(dataset: TactileDataset, batch_size: int):
+    for a in range(0, len(dataset), batch_size):
+        idx = list(range(a, min(a + batch_size, len(dataset))))
+        yield idx
+
+
+def evaluate_loss(model, dataset: TactileDataset, s: torch.Tensor, cfg: TrainConfig, device) -> tuple[float, ...]:
+    """Mean joint loss (and its terms) over every frame of a split, weighted by batch size."""
+    model.eval()
+    tot = np.zeros(3)
+    n = 0
+    with torch.no_grad():
+        for idx in _batches(dataset, cfg.batch_size * 2):
+            img, q, du = (t.to(device) for t in dataset[idx])
+            q_logit, pred = model(img)
+            losses = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
+            tot += np.array([float(v) for v in losses]) * len(idx)
+            n += len(idx)
+    return tuple(tot / max(n, 1))
+
+
+def predict(model, dataset: TactileDataset, s: np.ndarray, device, batch_size: int = 32) -> tuple[np.ndarray, ...]:
+    """``q̂`` (N,) and ``Δû`` (N, K) in mm/deg."""
+    model.eval()
+    qs, us = [], []
+    with torch.no_grad():
+        for idx in _batches(dataset, batch_size):
+            q_logit, pred = model(dataset[idx][0].to(device))
+            qs.append(torch.sigmoid(q_logit).cpu().numpy())
+            us.append(pred.cpu().numpy() * s)
+    K = len(s)
+    return (np.concatenate(qs) if qs else np.zeros(0), np.concatenate(us) if us else np.zeros((0, K)))
+
+
+def train(app: TrainAppConfig, out: Path) -> dict:
+    """Train, keep the best checkpoint, write curves and Table I; returns the result summary."""
+    cfg = app.train
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(app.seed)
+    device = resolve_device(cfg.device)
+    ds = BrailleDataset(app.dataset)
+    size = (int(cfg.input_size[0]), int(cfg.input_size[1]))
+    data = {split: TactileDataset(ds.split(split), list(cfg.components), size)
+            for split in ("train", "validation", "test") if split in ds.info["splits"]}
+    if "train" not in data or len(data["train"]) == 0:
+        raise ValueError(f"dataset={app.dataset}: no training frames")
+    s_np = normaliser(ds, list(cfg.components))
+    s = torch.from_numpy(s_np).to(device)
+    model = MultiHeadPolicy(len(cfg.components), pretrained=cfg.pretrained).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    start, best = 0, math.inf
+    history: list[dict] = []
+    if app.resume:
+        ck = checkpoint.load(app.resume)
+        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        torch.set_rng_state(ck["rng"]["torch"])
+        start, best, history = ck["epoch"] + 1, ck["best_val_loss"], list(ck.get("history", []))
+        log.info("resumed from %s at epoch %d", app.resume, start)
+    sampler = GroupBalancedSampler(data["train"].quality.numpy(), data["train"].groups, cfg.batch_size, app.seed)
+    recorder = None
+    if app.record:
+        import rerun as rr
+
+        recorder = rr.RecordingStream("braille-twin", recording_id=f"train-{app.seed}")
+        recorder.save(out / "train.rrd")
+    meta = {"config": asdict(cfg), "s": s_np.tolist(), "components": list(cfg.components),
+            "input_size": list(cfg.input_size), "versions": {"torch": str(torch.__version__),
+                                                              "python": platform.python_version()},
+            "pretrained": model.pretrained, "dataset": str(app.dataset)}
+    val = data.get("validation")
+    for epoch in range(start, cfg.epochs):
+        t0 = time.perf_counter()
+        model.train()
+        sampler.set_epoch(epoch)
+        sums, n = np.zeros(3), 0
+        batches = list(sampler)
+        if cfg.max_batches_per_epoch:
+            batches = batches[: cfg.max_batches_per_epoch]
+        bar = tqdm(batches, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not app.progress)
+        for b, idx in enumerate(bar):
+            img, q, du = (t.to(device) for t in data["train"][idx])
+            q_logit, pred = model(img)
+            loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
+            if not torch.isfinite(loss):
+                raise FloatingPointError(
+                    f"non-finite loss {float(loss)} at epoch {epoch + 1}, batch {b} (frames {idx}); lower train.lr "
+                    f"(={cfg.lr}) or check the dataset")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sums += np.array([loss.item(), l_q.item(), l_u.item()]) * len(idx)
+            n += len(idx)
+            bar.set_postfix(loss=f"{sums[0] / n:.3f}")
+        train_losses = sums / max(n, 1)
+        val_losses = evaluate_loss(model, val, s, cfg, device) if val is not None and len(val) else train_losses
+        row = {"epoch": epoch + 1, "train_loss": float(train_losses[0]), "train_quality": float(train_losses[1]),
+               "train_correction": float(train_losses[2]), "val_loss": float(val_losses[0]),
+               "val_quality": float(val_losses[1]), "val_correction": float(val_losses[2]),
+               "seconds": round(time.perf_counter() - t0, 2)}  # plain floats: the checkpoint is weights_only
+        history.append(row)
+        log.info("epoch %d: train %.4f val %.4f (%.1f s)", epoch + 1, row["train_loss"], row["val_loss"],
+                 row["seconds"])
+        if recorder is not None:
+            recorder.set_time("epoch", sequence=epoch + 1)
+            for key in ("train_loss", "val_loss", "train_quality", "val_quality", "train_correction", "val_correction"):
+                recorder.log(f"curves/{key}", __import__("rerun").Scalars(row[key]))
+        payload = meta | {"model": model.state_dict(), "optimizer": opt.state_dict(), "epoch": epoch,
+                          "best_val_loss": min(best, row["val_loss"]), "history": history,
+                          "rng": {"torch": torch.get_rng_state(), "sampler_seed": app.seed}}
+        if row["val_loss"] < best:
+            best = row["val_loss"]
+            checkpoint.save(out / "policy.pt", payload)
+        checkpoint.save(out / "last.pt", payload)
+    if recorder is not None:
+        recorder.flush()
+        recorder.disconnect()
+    write_curves(history, out)
+    # Table I on the held-out test plates with the best checkpoint
+    best_ck = checkpoint.load(out / "policy.pt")
+    model.load_state_dict(best_ck["model"])
+    test = data.get("test")
+    if test is None or len(test) == 0:
+        raise ValueError(f"dataset={app.dataset}: no test frames for Table I")
+    q_hat, du_hat = predict(model, test, s_np, device)
+    result = table1(q_hat, test.quality.numpy(), du_hat, test.action.numpy(), list(cfg.components), cfg.tau_q)
+    result |= {"profile": cfg.profile, "best_epoch": int(best_ck["epoch"]) + 1, "epochs": cfg.epochs,
+               "input_size": list(cfg.input_size), "device": str(device), "pretrained": model.pretrained,
+               "train_images": len(data["train"]), "validation_images": len(val) if val is not None else 0}
+    (out / "table1.json").write_text(json.dumps(result, indent=1))
+    (out / "table1.md").write_text(table1_markdown(result, cfg.profile))
+    return result
+
+
+def write_curves(history: list[dict], out: Path) -> None:
+    """``curves.csv`` and ``curves.png``."""
+    if not history:
+        return
+    with open(out / "curves.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(history[0]))
+        w.writeheader()
+        w.writerows(history)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [h["epoch"] for h in history]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    for ax, key, title in zip(axes, ("loss", "quality", "correction"), ("joint loss", "BCE (quality)",
+                                                                      "SmoothL1 (correction)"), strict=True):
+        ax.plot(ep, [h[f"train_{key}"] for h in history], "o-", label="train")
+        ax.plot(ep, [h[f"val_{key}"] for h in history], "s-", label="validation")
+        ax.set_title(title)
+        ax.set_xlabel("epoch")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "curves.png", dpi=100)
+    plt.close(fig)

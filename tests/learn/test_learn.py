@@ -1,0 +1,147 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+import torchvision
+
+from expert.dataset import BrailleDataset
+from learn import checkpoint
+from learn.data import GroupBalancedSampler, TactileDataset, preprocess
+from learn.loss import multi_head_loss
+from learn.metrics import f1_and_error, r2, table1
+from learn.model import MultiHeadPolicy
+
+COMPONENTS = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"]
+
+
+def test_loss_matches_a_hand_computed_case():
+    q_logit = torch.tensor([0.0, 2.0])
+    pred = torch.tensor([[0.5, -2.0], [9.0, 9.0]])  # the second sample is accepted: its correction is ignored
+    q = torch.tensor([0.0, 1.0])
+    du = torch.tensor([[0.2, 0.0], [0.0, 0.0]])
+    s = torch.tensor([0.1, 1.0])
+    total, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, beta=1.0)
+    bce = (math.log(2.0) + math.log(1 + math.exp(-2.0))) / 2  # -log(1-σ(0)), -log(σ(2))
+    # residuals (pred − du/s) = (0.5 − 2, −2 − 0) = (−1.5, −2): SmoothL1 β=1 → |r| − 0.5 each; N− = 1
+    expected_u = (1.5 - 0.5) + (2.0 - 0.5)
+    assert float(l_q) == pytest.approx(bce, rel=1e-6)
+    assert float(l_u) == pytest.approx(expected_u, rel=1e-6)
+    assert float(total) == pytest.approx(bce + expected_u, rel=1e-6)
+    _, _, l_u_all_accepted = multi_head_loss(q_logit, pred, torch.ones(2), du, s)
+    assert float(l_u_all_accepted) == 0.0  # N− = max(1, 0): no division by zero
+
+
+def test_sampler_balances_accepted_and_rejected_by_group():
+    quality = np.array([0, 0, 1, 1, 0, 1, 0, 0, 0, 1] * 5, dtype=np.float32)
+    groups = np.repeat(np.arange(20), [3, 1, 2, 4] * 5)[: len(quality)]
+    # rebuild a consistent layout: each group ends with its accepted frame
+    quality, groups = [], []
+    for g in range(20):
+        n_rej = g % 3
+        quality += [0.0] * n_rej + [1.0]
+        groups += [g] * (n_rej + 1)
+    sampler = GroupBalancedSampler(np.array(quality), np.array(groups), batch_size=8, seed=0)
+    batches = list(sampler)
+    assert len(batches) == len(sampler) == 5
+    q = np.array(quality)
+    acc = sum(int((q[b] == 1).sum()) for b in batches)
+    rej = sum(int((q[b] == 0).sum()) for b in batches)
+    assert acc == 20 and abs(acc - rej) <= 1  # ≈ 1:1, every group's accepted frame once per epoch
+    first = [b[: len(b) // 2] for b in batches]
+    assert sorted(int(groups_i) for b in first for groups_i in np.array(groups)[b]) == list(range(20))
+    sampler.set_epoch(1)
+    assert list(sampler) != batches  # reshuffled per epoch, deterministically
+    sampler.set_epoch(0)
+    assert list(sampler) == batches
+
+
+def test_preprocessing_maps_and_resizes():
+    img = (np.arange(400 * 700) % 100).reshape(400, 700).astype(np.uint8)
+    x = preprocess(img, (224, 128))
+    assert x.shape == (1, 128, 224) and x.dtype == np.float32
+    assert x.min() == 0.0 and x.max() == pytest.approx(1.0)
+
+
+def test_model_shapes_and_imagenet_weights_from_a_local_file(tmp_path):
+    m = MultiHeadPolicy(5, pretrained=None)
+    q, du = m(torch.zeros(3, 1, 64, 112))
+    assert q.shape == (3,) and du.shape == (3, 5) and not m.pretrained
+    rgb = torchvision.models.resnet18(weights=None)
+    path = tmp_path / "resnet18-f37072fd.pth"
+    torch.save(rgb.state_dict(), path)
+    p = MultiHeadPolicy(5, pretrained=str(path))
+    assert p.pretrained
+    torch.testing.assert_close(p.trunk.conv1.weight, rgb.conv1.weight.mean(dim=1, keepdim=True))
+    torch.testing.assert_close(p.trunk.layer1[0].conv1.weight, rgb.layer1[0].conv1.weight)
+    with pytest.raises(FileNotFoundError, match="train.pretrained"):
+        MultiHeadPolicy(5, pretrained=str(tmp_path / "nope.pth"))
+
+
+def test_metrics_against_hand_computed_values():
+    q_hat = np.array([0.9, 0.85, 0.2, 0.95, 0.1])
+    q = np.array([1, 0, 0, 1, 1])
+    f1, err = f1_and_error(q_hat, q, 0.8)
+    # predicted acceptable: 0, 1, 3 → TP 2 (0, 3), FP 1 (1), FN 1 (4)
+    assert f1 == pytest.approx(100 * 4 / 6) and err == pytest.approx(40.0)
+    assert r2(np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.0, 3.0])) == 1.0
+    assert r2(np.array([2.0, 2.0, 2.0]), np.array([1.0, 2.0, 3.0])) == pytest.approx(0.0)
+    du_true = np.array([[0.2, 0.0, 0.1, 0.5, -0.5]] * 2 + [[0.0] * 5] * 3)
+    du_pred = du_true + np.array([[0.1, -0.1, 0.1, 0.2, 0.0]] * 5)
+    t = table1(q_hat, np.array([0, 0, 1, 1, 1]), du_pred, du_true, COMPONENTS)
+    assert t["pos_mae_mm"] == pytest.approx(0.1) and t["roll_mae_deg"] == pytest.approx(0.2)
+    assert t["pitch_mae_deg"] == pytest.approx(0.0) and t["n_rejected"] == 2
+
+
+@pytest.fixture(scope="module")
+def tiny(quick_dataset):
+    root, _ = quick_dataset
+    ds = BrailleDataset(root / "dataset")
+    return TactileDataset(ds.split("train"), COMPONENTS, (112, 64)), ds
+
+
+def test_two_training_steps_lower_the_loss(tiny):
+    data, _ds = tiny
+    torch.manual_seed(0)
+    model = MultiHeadPolicy(5)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    s = torch.ones(5)
+    img, q, du = data[list(range(len(data)))]
+    losses = []
+    for _ in range(3):
+        model.train()
+        ql, pred = model(img)
+        loss, _, _ = multi_head_loss(ql, pred, q, du, s)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        model.eval()
+        with torch.no_grad():
+            ql, pred = model(img)
+            losses.append(float(multi_head_loss(ql, pred, q, du, s)[0]))
+    assert losses[-1] < losses[0]
+
+
+def test_checkpoint_round_trip_and_errors(tmp_path, tiny):
+    data, _ = tiny
+    model = MultiHeadPolicy(5).eval()
+    payload = {"model": model.state_dict(), "components": COMPONENTS, "input_size": [112, 64], "s": [1.0] * 5,
+               "epoch": 0, "best_val_loss": 1.0, "rng": {"torch": torch.get_rng_state()}}
+    checkpoint.save(tmp_path / "p.pt", payload)
+    ck = checkpoint.load(tmp_path / "p.pt")
+    other = MultiHeadPolicy(5).eval()
+    other.load_state_dict(ck["model"])
+    img = data[[0, 1]][0]
+    with torch.no_grad():
+        a, b = model(img), other(img)
+    assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
+    with pytest.raises(checkpoint.CheckpointError, match="trained for components"):
+        checkpoint.check_compatible(ck, COMPONENTS[:3], [112, 64], tmp_path / "p.pt")
+    (tmp_path / "bad.pt").write_bytes((tmp_path / "p.pt").read_bytes()[:1000])
+    with pytest.raises(checkpoint.CheckpointError, match="unreadable"):
+        checkpoint.load(tmp_path / "bad.pt")
+    with pytest.raises(checkpoint.CheckpointError, match="no such file"):
+        checkpoint.load(tmp_path / "missing.pt")
+    torch.save({"weights": 1}, tmp_path / "foreign.pt")
+    with pytest.raises(checkpoint.CheckpointError, match="not a"):
+        checkpoint.load(tmp_path / "foreign.pt")

@@ -1,0 +1,77 @@
+import json
+
+import pytest
+from hydra import compose, initialize_config_module
+
+from learn.config import TrainAppConfig
+from learn.train import train
+from plates.hydra_app import to_object
+
+
+def train_config(*overrides) -> TrainAppConfig:
+    with initialize_config_module(config_module="conf", version_base="1.3"):
+        return to_object(compose("train", overrides=list(overrides)), TrainAppConfig)
+
+
+def test_profiles_and_validation():
+    assert train_config().train.input_size == [224, 128]
+    paper = train_config("train=paper").train
+    assert paper.input_size == [700, 400] and paper.epochs == 50 and paper.batch_size == 16
+    with pytest.raises(ValueError, match="train.components"):
+        train_config("train.components=[x_mm,spin]")
+    with pytest.raises(ValueError, match="train.input_size"):
+        train_config("train.input_size=[8,8]")
+
+
+@pytest.fixture(scope="module")
+def short_run(quick_dataset, tmp_path_factory):
+    root, _ = quick_dataset
+    out = tmp_path_factory.mktemp("train")
+    cfg = train_config(f"dataset={root / 'dataset'}", "train.epochs=2", "train.input_size=[112,64]",
+                       "train.batch_size=4", "progress=false", "train.pretrained=null")
+    return train(cfg, out), out, cfg
+
+
+def test_training_writes_everything_and_table1(short_run):
+    result, out, _ = short_run
+    for name in ("policy.pt", "last.pt", "curves.csv", "curves.png", "table1.json", "table1.md", "train.rrd"):
+        assert (out / name).is_file(), name
+    t1 = json.loads((out / "table1.json").read_text())
+    assert set(["quality_f1", "quality_error", "pos_mae_mm", "roll_mae_deg", "pitch_mae_deg", "mean_r2",
+                "n_test_images"]) <= set(t1)
+    assert t1["n_test_images"] == result["n_test_images"] > 0
+    assert "| Quality F1 (%) | 92.8 |" in (out / "table1.md").read_text()
+    assert len((out / "curves.csv").read_text().strip().splitlines()) == 3  # header + 2 epochs
+
+
+def test_resume_continues_from_the_last_epoch(short_run, quick_dataset, tmp_path):
+    _, out, _cfg = short_run
+    root, _ = quick_dataset
+    more = train_config(f"dataset={root / 'dataset'}", "train.epochs=3", "train.input_size=[112,64]",
+                        "train.batch_size=4", "progress=false", "train.pretrained=null", f"resume={out / 'last.pt'}")
+    train(more, tmp_path)
+    rows = (tmp_path / "curves.csv").read_text().strip().splitlines()
+    assert len(rows) == 4 and rows[-1].startswith("3,")  # epochs 1–2 from the checkpoint, then epoch 3
+    wrong = train_config(f"dataset={root / 'dataset'}", "train.input_size=[64,64]", "progress=false",
+                         f"resume={out / 'last.pt'}")
+    from learn.checkpoint import CheckpointError
+
+    with pytest.raises(CheckpointError, match="trained for components"):
+        train(wrong, tmp_path / "x")
+
+
+def test_nan_loss_stops_with_the_batch_named(quick_dataset, tmp_path, monkeypatch):
+    root, _ = quick_dataset
+    import learn.train as lt
+
+    real = lt.multi_head_loss
+
+    def poisoned(*a, **k):
+        total, lq, lu = real(*a, **k)
+        return total * float("nan"), lq, lu
+
+    monkeypatch.setattr(lt, "multi_head_loss", poisoned)
+    cfg = train_config(f"dataset={root / 'dataset'}", "train.epochs=1", "train.input_size=[112,64]",
+                       "progress=false", "record=false", "train.pretrained=null")
+    with pytest.raises(FloatingPointError, match=r"epoch 1, batch 0 \(frames"):
+        train(cfg, tmp_path)

@@ -16,7 +16,7 @@ class TrainConfig:
     profile: str = "cpu"
     input_size: list[int] = field(default_factory=lambda: [224, 128])  # width, height (px)
     components: list[str] = field(default_factory=lambda: ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"])
-    epochs: int = 8
+    epochs: int = 6
     batch_size: int = 16
     lr: float = 1e-4
     weight_decay: float = 1e-4

@@ -1,7 +1,7 @@
 # CPU default: reduced input (224 × 128, ≈ 0.1 s per image per step on 2 cores) and a short schedule.
 profile: cpu
 input_size: [224, 128]
-epochs: 8
+epochs: 6
 batch_size: 16
 lr: 1.0e-4
 weight_decay: 1.0e-4

@@ -1,0 +1,98 @@
+"""Policy throughput (JSON): training images/s, inference ms/image, closed-loop batch-1 latency.
+
+Training at the CPU profile's input size (224 × 128) and at 700 × 400; the closed-loop latency
+is preprocessing plus one forward pass of one image.
+
+    .venv/bin/python -m benchmarks.learn [--steps 5]
+
+Random images and targets (the cost does not depend on the content); batch 16 as in the paper;
+CUDA when available, else the CPU with all its cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+import torch
+
+from learn.data import preprocess
+from learn.loss import multi_head_loss
+from learn.model import MultiHeadPolicy
+
+
+def train_rate(size: tuple[int, int], steps: int, device: torch.device, batch: int = 16) -> float:
+    model = MultiHeadPolicy(5).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4, weight_decay=1e-4)
+    w, h = size
+    img = torch.rand(batch, 1, h, w, device=device)
+    q = (torch.rand(batch, device=device) > 0.5).float()
+    du = torch.randn(batch, 5, device=device)
+    s = torch.ones(5, device=device)
+    for i in range(steps + 1):
+        if i == 1:
+            if device.type == "cuda":
+                torch.cuda.synchronize()
+            t0 = time.perf_counter()
+        ql, pred = model(img)
+        loss, _, _ = multi_head_loss(ql, pred, q, du, s)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    return steps * batch / (time.perf_counter() - t0)
+
+
+def inference(size: tuple[int, int], device: torch.device, batch: int, reps: int = 10) -> float:
+    model = MultiHeadPolicy(5).to(device).eval()
+    w, h = size
+    img = torch.rand(batch, 1, h, w, device=device)
+    with torch.no_grad():
+        model(img)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            model(img)
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+    return (time.perf_counter() - t0) / reps / batch * 1000
+
+
+def closed_loop_latency(size: tuple[int, int], device: torch.device, reps: int = 20) -> float:
+    model = MultiHeadPolicy(5).to(device).eval()
+    raw = np.random.default_rng(0).integers(0, 255, (400, 700), dtype=np.uint8)
+    with torch.no_grad():
+        model(torch.from_numpy(preprocess(raw, size))[None].to(device))
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            x = torch.from_numpy(preprocess(raw, size))[None].to(device)
+            ql, _du = model(x)
+            float(torch.sigmoid(ql))
+    return (time.perf_counter() - t0) / reps * 1000
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=5)
+    args = parser.parse_args()
+    device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    cpu_size, full = (224, 128), (700, 400)
+    result = {
+        "benchmark": "learn", "device": str(device), "torch": str(torch.__version__),
+        "threads": torch.get_num_threads(),
+        "python": platform.python_version(),
+        "train_images_per_s": {"224x128": round(train_rate(cpu_size, args.steps, device), 2),
+                               "700x400": round(train_rate(full, max(2, args.steps // 2), device), 2)},
+        "inference_ms_per_image": {"224x128": round(inference(cpu_size, device, 16), 3),
+                                   "700x400": round(inference(full, device, 16), 3)},
+        "closed_loop_batch1_ms": {"224x128": round(closed_loop_latency(cpu_size, device), 3),
+                                  "700x400": round(closed_loop_latency(full, device), 3)},
+    }
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()

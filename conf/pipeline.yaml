@@ -1,0 +1,13 @@
+# braille-pipeline: plates → collect → train → read (all strategies) → report.
+#   braille-pipeline                          # the paper's design at CPU scale (≈ 15–20 min on 2 cores)
+#   braille-pipeline pipeline=quick           # minutes
+#   braille-pipeline pipeline=paper           # full scale, GPU for training
+defaults:
+  - pipeline_schema
+  - pipeline: default
+  - perturbation: paper
+  - _self_
+
+out_dir: outputs/pipeline
+seed: 0
+force: false

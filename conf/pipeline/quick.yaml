@@ -1,0 +1,21 @@
+# @package _global_
+# A smoke run in minutes: 9 offline groups, one short training epoch, one line of two online plates.
+profile: quick
+plate_ids: [en01, en06, zh06]
+collect:
+  n_shards: 2
+  record: false
+  design:
+    train: {plates: [en01], collections: 1}
+    validation: {plates: [zh03], collections: 1}
+    test: {plates: [en04], collections: 1}
+    lines: [1]
+    locations_per_line: 3
+train:
+  record: false
+  train: {profile: quick, input_size: [112, 64], epochs: 1, batch_size: 4, pretrained: null}
+read:
+  plates: [en06, zh06]
+  lines: [0]
+  strategies: [single, retry, position, full, oracle]
+  record: false

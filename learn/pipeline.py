@@ -1,0 +1,163 @@
+"""``braille-pipeline``: plates → collect → train → read (all strategies) → report, in one command.
+
+    braille-pipeline                               # pipeline=default: the paper's design at CPU scale
+    braille-pipeline pipeline=quick out_dir=outputs/quick-pipeline   # minutes (used by a test)
+    braille-pipeline pipeline=paper                # full scale; training wants a GPU
+    braille-pipeline force=true                    # redo finished stages
+
+Each stage writes into ``<out_dir>/<stage>/``; finished stages are skipped on a re-run (the
+collection also resumes inside a stage). ``report.md`` gathers Table I, Table II, the figures, what
+was run and the timings; the rerun recordings are listed in it.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import hydra
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from expert.config import CollectAppConfig
+from learn.config import TrainAppConfig
+from learn.reading import ReadAppConfig
+from plates.config import PlatesAppConfig
+from plates.hydra_app import to_object
+from twin.perturbation import PerturbationConfig
+
+log = logging.getLogger(__name__)
+STAGES = ("plates", "collect", "train", "read", "report")
+
+
+@dataclass
+class PipelineAppConfig:
+    """The end-to-end run; ``perturbation`` is shared by collection and reading."""
+
+    out_dir: str = "outputs/pipeline"
+    profile: str = "default"
+    seed: int = 0
+    force: bool = False
+    stages: list[str] = field(default_factory=lambda: list(STAGES))
+    plate_ids: list[str] | None = None  # corpus plates to build in the plates stage (null: all 20)
+    perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+    collect: CollectAppConfig = field(default_factory=CollectAppConfig)
+    train: TrainAppConfig = field(default_factory=TrainAppConfig)
+    read: ReadAppConfig = field(default_factory=ReadAppConfig)
+
+    def __post_init__(self) -> None:
+        bad = [s for s in self.stages if s not in STAGES]
+        if bad:
+            raise ValueError(f"stages={list(self.stages)}: allowed {list(STAGES)}")
+
+
+ConfigStore.instance().store(name="pipeline_schema", node=PipelineAppConfig)
+
+
+def _git() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10,
+                              cwd=Path(__file__).resolve().parent).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
+    """Run the stages; returns the path of ``report.md``."""
+    from expert.cli import run as collect_run
+    from learn.reading import run_reading
+    from learn.train import train
+    from plates.cli import run as plates_run
+
+    root.mkdir(parents=True, exist_ok=True)
+    timings_path = root / "timings.json"
+    timings = json.loads(timings_path.read_text()) if timings_path.is_file() else {}
+    dirs = {s: root / s for s in STAGES[:-1]}
+    done = {
+        "plates": (dirs["plates"] / "plates.json").is_file(),
+        "collect": (dirs["collect"] / "summary.json").is_file(),
+        "train": (dirs["train"] / "table1.json").is_file(),
+        "read": (dirs["read"] / "table2.json").is_file(),
+    }
+    for stage in [s for s in STAGES[:-1] if s in cfg.stages]:
+        if done[stage] and not cfg.force:
+            print(f"[pipeline] {stage}: already done in {dirs[stage]} (force=true redoes it)")
+            continue
+        print(f"[pipeline] {stage} → {dirs[stage]}")
+        t0 = time.perf_counter()
+        dirs[stage].mkdir(parents=True, exist_ok=True)
+        if stage == "plates":
+            pc = PlatesAppConfig()
+            pc.corpus.ids = cfg.plate_ids
+            plates_run(pc, dirs["plates"])
+        elif stage == "collect":
+            c = cfg.collect
+            c.out_dir, c.seed, c.perturbation, c.progress = str(dirs["collect"]), cfg.seed, cfg.perturbation, True
+            if collect_run(c) != 0:
+                raise RuntimeError("collection failed")
+        elif stage == "train":
+            t = cfg.train
+            t.dataset, t.seed = str(dirs["collect"] / "dataset"), cfg.seed
+            train(t, dirs["train"])
+        elif stage == "read":
+            r = cfg.read
+            r.policy, r.seed, r.perturbation = str(dirs["train"] / "policy.pt"), cfg.seed, cfg.perturbation
+            run_reading(r, dirs["read"])
+        timings[stage] = round(time.perf_counter() - t0, 1)
+        timings_path.write_text(json.dumps(timings, indent=1))
+    return write_report(cfg, root, timings)
+
+
+def write_report(cfg: PipelineAppConfig, root: Path, timings: dict) -> Path:
+    """``report.md`` from the stages' outputs."""
+    parts = [f"# braille-twin report — pipeline={cfg.profile}, seed {cfg.seed}, commit {_git()}", ""]
+    summary = root / "collect" / "summary.json"
+    if summary.is_file():
+        s = json.loads(summary.read_text())
+        o, p = s["ours"], s["paper"]
+        parts += ["## Dataset", "", "| | groups | images | accepted | rejected | images/group | given up |",
+                  "|---|---|---|---|---|---|---|",
+                  f"| paper | {p['groups']} | {p['images']} | {p['accepted']} | {p['rejected']} | "
+                  f"{p['images_per_group']} | 0 |",
+                  f"| braille-twin | {o['groups']} | {o['images']} | {o['accepted']} | {o['rejected']} | "
+                  f"{o['images_per_group']} | {o['unaccepted_groups']} |", ""]
+    for rel in ("train/table1.md", "read/table2.md"):
+        f = root / rel
+        if f.is_file():
+            parts += [f.read_text().replace("# ", "## ", 1), ""]
+    figs = [p.relative_to(root) for p in [root / "train" / "curves.png", root / "read" / "table2.png"] if p.is_file()]
+    figs += sorted(p.relative_to(root) for p in (root / "read" / "figures").glob("*/*.png"))[:12] \
+        if (root / "read" / "figures").is_dir() else []
+    if figs:
+        parts += ["## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
+    rrds = sorted(str(p.relative_to(root)) for p in root.rglob("*.rrd"))
+    parts += ["## Recordings (open with `rerun <file>`)", ""] + [f"- `{r}`" for r in rrds] + [""]
+    parts += ["## What was run", "", "```yaml", OmegaConf.to_yaml(OmegaConf.structured(cfg)).strip(), "```", "",
+              "## Timings (s)", "", "| stage | seconds |", "|---|---|"]
+    parts += [f"| {k} | {v} |" for k, v in timings.items()] + [f"| total | {round(sum(timings.values()), 1)} |", ""]
+    path = root / "report.md"
+    path.write_text("\n".join(parts))
+    return path
+
+
+@hydra.main(version_base="1.3", config_path="pkg://conf", config_name="pipeline")
+def _app(cfg: DictConfig) -> None:
+    app = to_object(cfg, PipelineAppConfig)
+    root = Path(app.out_dir) if Path(app.out_dir).is_absolute() else Path.cwd() / app.out_dir
+    report = run_pipeline(app, root)
+    print(f"report: {report}")
+    for rrd in sorted(root.rglob("*.rrd"))[:12]:
+        print(f"recording: {rrd}")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    _app()
+
+
+if __name__ == "__main__":
+    main()

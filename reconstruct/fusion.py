@@ -1,0 +1,97 @@
+"""Pose-aware fusion of retained tactile images into a plate-frame map (paper §IV-C), pure code.
+
+For every retained pair (image, pose of S in the plate frame):
+
+1. binarise the image at ``threshold`` (156);
+2. project the four corners of the 24.5 × 15.0 mm sensing region onto the plate plane with the
+   pose and warp the binary image into the plate-frame canvas with the homography they define;
+3. erode the tile's valid region by ``erode_px`` (2) pixels, smooth the warped response with a
+   Gaussian of ``sigma_px`` (1) pixel, and drop what is below ``cut`` (0.02) or outside the region;
+4. fuse overlapping tiles by keeping the maximum response.
+
+The canvas is frame P sampled at ``resolution_mm`` (default the sensor's 0.035 mm): pixel (r, c)
+is the point ``(x0 + c·res, y0 + r·res)``. The poses are whatever the reader knows — the measured
+``T_BS`` expressed in the *nominal* plate frame — so placement errors show up as offsets of the map.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class FusionConfig:
+    """The paper's fusion constants and the canvas resolution."""
+
+    threshold: int = 156
+    erode_px: int = 2
+    sigma_px: float = 1.0
+    cut: float = 0.02
+    resolution_mm: float = 0.035
+    width_mm: float = 24.5
+    height_mm: float = 15.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.threshold < 255 or self.erode_px < 0 or self.sigma_px < 0 or not 0 <= self.cut < 1:
+            raise ValueError(f"fusion: threshold 1..254, erode_px >= 0, sigma_px >= 0, 0 <= cut < 1; got {self}")
+        if not 0.005 <= self.resolution_mm <= 1:
+            raise ValueError(f"fusion.resolution_mm={self.resolution_mm}: allowed 0.005..1")
+
+
+@dataclass(frozen=True)
+class FusedMap:
+    """``M`` (float32 (h, w) in [0, 1]) over P: pixel (r, c) ↔ ``origin + (c, r)·resolution`` (mm)."""
+
+    M: np.ndarray
+    resolution_mm: float
+    origin_mm: tuple[float, float]
+
+    def to_pixels(self, xy: np.ndarray) -> np.ndarray:
+        """P points (N, 2) mm → (col, row) pixel coordinates."""
+        return (np.asarray(xy, float) - np.asarray(self.origin_mm)) / self.resolution_mm
+
+    def to_plate(self, cr: np.ndarray) -> np.ndarray:
+        """(col, row) pixels (N, 2) → P points (mm)."""
+        return np.asarray(cr, float) * self.resolution_mm + np.asarray(self.origin_mm)
+
+
+def tile_homography(T_PS: np.ndarray, image_shape: tuple[int, int], fm_origin: tuple[float, float],
+                    res: float, width_mm: float, height_mm: float) -> np.ndarray:
+    """3 × 3 homography from image pixels to canvas pixels, from the four projected region corners."""
+    H, W = image_shape
+    src = np.float32([[-0.5, -0.5], [W - 0.5, -0.5], [W - 0.5, H - 0.5], [-0.5, H - 0.5]])
+    corners_S = np.array([[-width_mm / 2, -height_mm / 2, 0, 1], [width_mm / 2, -height_mm / 2, 0, 1],
+                          [width_mm / 2, height_mm / 2, 0, 1], [-width_mm / 2, height_mm / 2, 0, 1]])
+    P = corners_S @ T_PS.T
+    # onto the plate plane z_P = 0 along S's z axis (the pressing direction)
+    d = T_PS[:3, 2]
+    t = -P[:, 2] / d[2]
+    on_plane = P[:, :3] + t[:, None] * d
+    dst = ((on_plane[:, :2] - np.asarray(fm_origin)) / res).astype(np.float32) - 0.5
+    return cv2.getPerspectiveTransform(src, dst)
+
+
+def fuse(tiles: list[tuple[np.ndarray, np.ndarray]], bounds_mm: tuple[float, float, float, float],
+         cfg: FusionConfig | None = None) -> FusedMap:
+    """Fuse ``(image (H, W) uint8, T_PS 4 × 4 mm)`` pairs over the P rectangle ``bounds_mm`` (x0, y0, x1, y1)."""
+    cfg = cfg or FusionConfig()
+    x0, y0, x1, y1 = bounds_mm
+    res = cfg.resolution_mm
+    w, h = int(np.ceil((x1 - x0) / res)), int(np.ceil((y1 - y0) / res))
+    M = np.zeros((h, w), np.float32)
+    kernel = np.ones((2 * cfg.erode_px + 1, 2 * cfg.erode_px + 1), np.uint8) if cfg.erode_px else None
+    for image, T_PS in tiles:
+        Hm = tile_homography(T_PS, image.shape, (x0, y0), res, cfg.width_mm, cfg.height_mm)
+        binary = (image > cfg.threshold).astype(np.float32)
+        warped = cv2.warpPerspective(binary, Hm, (w, h), flags=cv2.INTER_LINEAR, borderValue=0.0)
+        valid = cv2.warpPerspective(np.ones_like(binary), Hm, (w, h), flags=cv2.INTER_NEAREST, borderValue=0.0)
+        if kernel is not None:
+            valid = cv2.erode(valid, kernel)
+        if cfg.sigma_px > 0:
+            warped = cv2.GaussianBlur(warped, (0, 0), cfg.sigma_px)
+        response = np.where((valid > 0) & (warped >= cfg.cut), warped, 0.0).astype(np.float32)
+        np.maximum(M, response, out=M)
+    return FusedMap(M=M, resolution_mm=res, origin_mm=(float(x0), float(y0)))

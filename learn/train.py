@@ -136,7 +136,7 @@ def train(app: TrainAppConfig, out: Path) -> dict:
             loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
             if not torch.isfinite(loss):
                 raise FloatingPointError(
-                    f"non-finite loss {float(loss)} at epoch {epoch + 1}, batch {b} (frames {idx}); lower train.lr "
+                    f"non-finite loss {loss.item()} at epoch {epoch + 1}, batch {b} (frames {idx}); lower train.lr "
                     f"(={cfg.lr}) or check the dataset")
             opt.zero_grad(set_to_none=True)
             loss.backward()

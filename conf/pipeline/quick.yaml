@@ -1,7 +1,7 @@
 # @package _global_
 # A smoke run in minutes: 9 offline groups, one short training epoch, one line of two online plates.
 profile: quick
-plate_ids: [en01, en06, zh06]
+plate_ids: [en01, en06]
 collect:
   n_shards: 2
   record: false
@@ -15,7 +15,7 @@ train:
   record: false
   train: {profile: quick, input_size: [112, 64], epochs: 1, batch_size: 4, pretrained: null}
 read:
-  plates: [en06, zh06]
+  plates: [en06]
   lines: [0]
   strategies: [single, retry, position, full, oracle]
   record: false

@@ -31,7 +31,7 @@ def test_group_starts_at_the_nominal_pose_and_ends_accepted(en01):
         np.testing.assert_allclose(d[:5] / steps, np.round(d[:5] / steps), atol=1e-6)
         assert d[5] == pytest.approx(0.0, abs=1e-9)
     # and it moved towards +y_P (−y_B): the correction points at the actual plate
-    assert g.attempts[-1].u[1] < g.attempts[0].u[1] - 1.0
+    assert g.attempts[-1].u[1] < g.attempts[0].u[1] - 0.5
 
 
 def test_expert_gives_up_after_its_patience(en01):

@@ -1,0 +1,72 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from learn.reader import ReadConfig, read_line
+from learn.reading import ReadAppConfig, reconstruct_line, strategy_metrics
+from twin.contact import ContactConfig
+from twin.inspector import Inspector
+from twin.perturbation import PerturbationConfig, PlacementErrorConfig
+from twin.world import TwinWorld
+
+
+def test_oracle_reads_a_misplaced_line_and_single_press_does_worse(en01):
+    plate, hm = en01
+    pert = PerturbationConfig(placement=PlacementErrorConfig(y_mm=1.0, pitch_deg=0.4), distribution="uniform")
+    cfg = ReadAppConfig(strategies=["oracle"], plates=["en01"], lines=[2])
+    results = {}
+    for strategy in ("oracle", "single"):
+        with TwinWorld(perturbation=pert, rng=np.random.default_rng(0)) as w:
+            T_err = np.eye(4)
+            T_err[:3, 3] = [0.4, 1.1, 0.0]  # the plate lies 1.1 mm off: nominal presses catch the next line
+            w.place_plate(plate, hm, T_err)
+            reading = read_line(w, plate, 2, strategy, None if strategy == "oracle" else _FakePolicy(), Inspector(),
+                                ContactConfig(), ReadConfig(), np.random.default_rng(1))
+            results[strategy] = reconstruct_line(w, plate, reading, cfg)
+    oracle, single = results["oracle"], results["single"]
+    assert oracle.exact and all(r.accepted for r in oracle.reading.retained)
+    assert len(oracle.reading.retained) == len(single.reading.retained) >= 9
+    m_o, m_s = strategy_metrics([oracle]), strategy_metrics([single])
+    assert m_o["tactile_quality"] == 100.0 and m_o["line_accuracy"] == 100.0
+    assert m_s["attempts_per_location"] == 1.0 and m_s["tactile_quality"] < m_o["tactile_quality"]
+    assert m_o["english_text_accuracy"] == 100.0
+
+
+class _FakePolicy:
+    """Always 'accept' (a policy that never corrects): single-press behaviour."""
+
+    def __call__(self, image):
+        return 1.0, np.zeros(6)
+
+
+def test_read_config_validation():
+    with pytest.raises(ValueError, match="strategies"):
+        ReadAppConfig(strategies=["wiggle"])
+    with pytest.raises(ValueError, match="plates"):
+        ReadAppConfig(plates=["xx99"])
+    with pytest.raises(ValueError, match="tau_q"):
+        ReadConfig(tau_q=1.5)
+
+
+@pytest.mark.slow
+def test_quick_pipeline_end_to_end(tmp_path):
+    out = tmp_path / "pipe"
+    proc = subprocess.run([sys.executable, "-m", "learn.pipeline", "pipeline=quick", f"out_dir={out}",
+                           f"hydra.run.dir={tmp_path / 'h'}"], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    table2 = json.loads((out / "read" / "table2.json").read_text())
+    assert set(table2["strategies"]) == {"single", "retry", "position", "full", "oracle"}
+    for m in table2["strategies"].values():
+        assert set(m) >= {"attempts_per_location", "tactile_quality", "reconstruction", "line_accuracy", "n_locations"}
+    assert table2["strategies"]["single"]["attempts_per_location"] == 1.0
+    assert table2["strategies"]["oracle"]["tactile_quality"] == 100.0
+    report = (out / "report.md").read_text()
+    assert "Table I" in report and "Table II" in report and "## Timings" in report
+    assert (out / "train" / "policy.pt").is_file() and (out / "collect" / "dataset" / "meta" / "info.json").is_file()
+    assert "report:" in proc.stdout
+    again = subprocess.run([sys.executable, "-m", "learn.pipeline", "pipeline=quick", f"out_dir={out}",
+                            f"hydra.run.dir={tmp_path / 'h2'}"], capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and again.stdout.count("already done") == 4  # finished stages are skipped

@@ -7,8 +7,10 @@
 #   braille-collect validate=outputs/collect/dataset         # check a dataset or a shard folder
 defaults:
   - collect_schema
-  - experiment: default
-  - perturbation: paper
+  # demonstrations start from the harder profile: the paper's offline groups average 2.33 images, far more
+  # rejections than its online single presses (61.4 % acceptable) imply; `paper` is calibrated to the latter
+  - perturbation: hard
+  - experiment: default   # after perturbation: an experiment may override the profile
   - override hydra/launcher: basic
   - _self_
 

@@ -5,7 +5,8 @@
 defaults:
   - pipeline_schema
   - pipeline: default
-  - perturbation: paper
+  - perturbation: paper                       # online reading: calibrated to the paper's single press
+  - perturbation@demo_perturbation: hard       # demonstrations: harder starts, as the paper's offline data
   - _self_
 
 out_dir: outputs/pipeline

@@ -36,7 +36,12 @@ STAGES = ("plates", "collect", "train", "read", "report")
 
 @dataclass
 class PipelineAppConfig:
-    """The end-to-end run; ``perturbation`` is shared by collection and reading."""
+    """The end-to-end run.
+
+    ``demo_perturbation`` drives the demonstrations (default ``hard``: offline groups start far from
+    good contact, as the paper's 2.33 images per group show) and ``perturbation`` the online reading
+    (default ``paper``, calibrated to the paper's single-press quality).
+    """
 
     out_dir: str = "outputs/pipeline"
     profile: str = "default"
@@ -45,6 +50,7 @@ class PipelineAppConfig:
     stages: list[str] = field(default_factory=lambda: list(STAGES))
     plate_ids: list[str] | None = None  # corpus plates to build in the plates stage (null: all 20)
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+    demo_perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
     collect: CollectAppConfig = field(default_factory=CollectAppConfig)
     train: TrainAppConfig = field(default_factory=TrainAppConfig)
     read: ReadAppConfig = field(default_factory=ReadAppConfig)
@@ -96,7 +102,7 @@ def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
             plates_run(pc, dirs["plates"])
         elif stage == "collect":
             c = cfg.collect
-            c.out_dir, c.seed, c.perturbation, c.progress = str(dirs["collect"]), cfg.seed, cfg.perturbation, True
+            c.out_dir, c.seed, c.perturbation, c.progress = str(dirs["collect"]), cfg.seed, cfg.demo_perturbation, True
             if collect_run(c) != 0:
                 raise RuntimeError("collection failed")
         elif stage == "train":

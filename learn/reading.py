@@ -90,7 +90,8 @@ def reconstruct_line(world: TwinWorld, plate: Plate, reading: LineReading, cfg: 
     line = plate.lines[reading.line]
     x0, x1 = line_extent_mm(line, g)
     margin = 14.0
-    bounds = (x0 - margin, line.y_mm - 9.0, x1 + margin, line.y_mm + 9.0)
+    half = 2 * g.dot_pitch_mm + 2.0  # the line's three dot rows and a margin; neighbouring lines stay out
+    bounds = (x0 - margin, line.y_mm - half, x1 + margin, line.y_mm + half)
     tiles = [(r.image, estimated_T_PS(world, r.T_BS_measured)) for r in reading.retained]
     fm = fuse(tiles, bounds, cfg.fusion)
     ref = refine(fm, g.dot_radius_mm, cfg.refine)

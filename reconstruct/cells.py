@@ -49,19 +49,18 @@ def register(centres: np.ndarray, nominal: np.ndarray, tol: float, search: float
         return np.zeros(2)
     tree = cKDTree(nominal.reshape(-1, 2))
 
-    def score(off: np.ndarray) -> float:
-        dist, _ = tree.query(centres - off, k=1)
-        return float((dist < tol).sum()) - 1e-3 * float(np.minimum(dist, tol).sum())
+    def best_of(offsets: np.ndarray) -> np.ndarray:
+        # every candidate offset at once: (O, N) distances from one KD-tree query of O·N points
+        pts = (centres[None, :, :] - offsets[:, None, :]).reshape(-1, 2)
+        dist = tree.query(pts, k=1)[0].reshape(len(offsets), len(centres))
+        score = (dist < tol).sum(1) - 1e-3 * np.minimum(dist, tol).sum(1)
+        return offsets[int(np.argmax(score))]
 
-    best_off, best = np.zeros(2), -np.inf
-    for span, st in ((search, 4 * step), (4 * step, step)):
-        centre = best_off.copy()
-        for dx in np.arange(-span, span + 1e-9, st):
-            for dy in np.arange(-span, span + 1e-9, st):
-                off = centre + np.array([dx, dy])
-                sc = score(off)
-                if sc > best:
-                    best, best_off = sc, off
+    best_off = np.zeros(2)
+    for span, st in ((search, 5 * step), (5 * step, step)):
+        axis = np.arange(-span, span + 1e-9, st)
+        cand = best_off + np.stack(np.meshgrid(axis, axis, indexing="ij"), -1).reshape(-1, 2)
+        best_off = best_of(cand)
     dist, j = tree.query(centres - best_off, k=1)
     near = dist < tol
     if near.any():

@@ -83,15 +83,31 @@ def fuse(tiles: list[tuple[np.ndarray, np.ndarray]], bounds_mm: tuple[float, flo
     w, h = int(np.ceil((x1 - x0) / res)), int(np.ceil((y1 - y0) / res))
     M = np.zeros((h, w), np.float32)
     kernel = np.ones((2 * cfg.erode_px + 1, 2 * cfg.erode_px + 1), np.uint8) if cfg.erode_px else None
+    pad = int(np.ceil(3 * cfg.sigma_px)) + cfg.erode_px + 2
     for image, T_PS in tiles:
         Hm = tile_homography(T_PS, image.shape, (x0, y0), res, cfg.width_mm, cfg.height_mm)
-        binary = (image > cfg.threshold).astype(np.float32)
-        warped = cv2.warpPerspective(binary, Hm, (w, h), flags=cv2.INTER_LINEAR, borderValue=0.0)
-        valid = cv2.warpPerspective(np.ones_like(binary), Hm, (w, h), flags=cv2.INTER_NEAREST, borderValue=0.0)
+        # work only on the tile's footprint on the canvas (its projected corners, padded for the blur)
+        corners = cv2.perspectiveTransform(np.float32([[[0, 0]], [[image.shape[1], 0]], [[image.shape[1],
+                                                      image.shape[0]]], [[0, image.shape[0]]]]), Hm)[:, 0]
+        c0, r0 = (int(np.floor(v)) - pad for v in corners.min(0))
+        c1, r1 = (int(np.ceil(v)) + pad for v in corners.max(0))
+        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, w), min(r1, h)
+        if c1 <= c0 or r1 <= r0:
+            continue
+        shift = np.array([[1.0, 0.0, -c0], [0.0, 1.0, -r0], [0.0, 0.0, 1.0]]) @ Hm
+        size = (c1 - c0, r1 - r0)
+        binary = (image > cfg.threshold).astype(np.uint8) * np.uint8(255)  # warped as 8 bits: 2× faster
+        warped = cv2.warpPerspective(binary, shift, size, flags=cv2.INTER_LINEAR, borderValue=0).astype(np.float32)
+        warped *= np.float32(1 / 255)
+        # the tile's valid region is the projected quadrilateral itself (a polygon fill, not a warp)
+        valid = np.zeros((size[1], size[0]), np.uint8)
+        quad = np.round((corners - np.array([c0, r0])) * 16).astype(np.int32)
+        cv2.fillConvexPoly(valid, quad, 1, lineType=cv2.LINE_8, shift=4)
         if kernel is not None:
             valid = cv2.erode(valid, kernel)
         if cfg.sigma_px > 0:
             warped = cv2.GaussianBlur(warped, (0, 0), cfg.sigma_px)
         response = np.where((valid > 0) & (warped >= cfg.cut), warped, 0.0).astype(np.float32)
-        np.maximum(M, response, out=M)
+        roi = M[r0:r1, c0:c1]
+        np.maximum(roi, response, out=roi)
     return FusedMap(M=M, resolution_mm=res, origin_mm=(float(x0), float(y0)))

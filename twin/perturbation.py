@@ -87,6 +87,7 @@ class PerturbationConfig:
 
     name: str = "none"
     distribution: str = "normal"
+    scale: float = 1.0  # multiplies every placement and press spread (the calibration knob); not the robot's
     placement: PlacementErrorConfig = field(default_factory=PlacementErrorConfig)
     press: PressPerturbationConfig = field(default_factory=PressPerturbationConfig)
     robot: RobotNoiseConfig = field(default_factory=RobotNoiseConfig)
@@ -94,6 +95,8 @@ class PerturbationConfig:
     def __post_init__(self) -> None:
         if self.distribution not in DISTRIBUTIONS:
             raise ValueError(f"perturbation.distribution={self.distribution!r}: allowed {list(DISTRIBUTIONS)}")
+        if not 0 <= self.scale <= 10:
+            raise ValueError(f"perturbation.scale={self.scale}: allowed 0..10")
 
 
 def _draw(rng: np.random.Generator, scale: np.ndarray, distribution: str) -> np.ndarray:
@@ -108,7 +111,7 @@ def sample_placement_error(cfg: PerturbationConfig, rng: np.random.Generator,
     """``T_err`` (4 × 4, mm) with ``T_BP_actual = T_BP_nominal · T_err``; rotation about ``centre_mm`` (P, x y)."""
     p = cfg.placement
     x, y, height, roll, pitch, yaw = _draw(
-        rng, [p.x_mm, p.y_mm, p.height_mm, p.roll_deg, p.pitch_deg, p.yaw_deg], cfg.distribution)
+        rng, np.array([p.x_mm, p.y_mm, p.height_mm, p.roll_deg, p.pitch_deg, p.yaw_deg]) * cfg.scale, cfg.distribution)
     R = Rotation.from_euler("xyz", [roll, pitch, yaw], degrees=True).as_matrix()
     c = np.array([centre_mm[0], centre_mm[1], 0.0])
     T = np.eye(4)
@@ -136,7 +139,7 @@ def plate_centre_mm(plate) -> tuple[float, float]:
 def sample_press_perturbation(cfg: PerturbationConfig, rng: np.random.Generator) -> np.ndarray:
     """``[x_mm, y_mm, depth_mm, roll_deg, pitch_deg]`` for one press."""
     p = cfg.press
-    return _draw(rng, [p.x_mm, p.y_mm, p.depth_mm, p.roll_deg, p.pitch_deg], cfg.distribution)
+    return _draw(rng, np.array([p.x_mm, p.y_mm, p.depth_mm, p.roll_deg, p.pitch_deg]) * cfg.scale, cfg.distribution)
 
 
 def sample_repeatability(cfg: PerturbationConfig, rng: np.random.Generator) -> np.ndarray:

@@ -1,11 +1,12 @@
-# First setting for the paper's difficulty (standard deviations, normal truncated at 3 sigma).
-# The calibration that makes single-press reach the paper's 61.4 % tactile quality belongs to the
-# closed-loop issue. Read off the braille-press sensitivity sheet: the inspector accepts about
-# 0.2–0.55 mm of gel-plane depth below the dot tops, ±0.4 deg of roll/pitch, ±1 mm of x and ±0.8 mm
-# of y around the ideal contact. Placement tilts pivot about the plate centre: 0.1 deg moves the
-# ends of a 200 mm plate by ±0.17 mm; the sensor's own tilt errors come from the press term.
+# The paper's difficulty, calibrated (standard deviations, normal truncated at 3 sigma).
+# Calibration sweep (README, "Calibrating the paper profile"): `braille-read -m 'strategies=[single]'
+# perturbation.scale=0.3,0.45,0.6,0.75` on the first setting (press depth 0.1 mm, roll/pitch 0.4 deg,
+# x/y 0.4 mm; placement height 0.05 mm, roll/pitch 0.1 deg, x 0.5 mm, y 0.4 mm, yaw 0.2 deg) gave
+# single-press tactile quality 79.5 / 64.9 / 52.2 / … %; interpolating to the paper's 61.4 % gives
+# scale 0.49, rounded to 0.5 and baked into the values below.
 name: paper
 distribution: normal
-placement: {height_mm: 0.05, roll_deg: 0.1, pitch_deg: 0.1, x_mm: 0.5, y_mm: 0.4, yaw_deg: 0.2}
-press: {depth_mm: 0.1, roll_deg: 0.4, pitch_deg: 0.4, x_mm: 0.4, y_mm: 0.4}
+scale: 1.0
+placement: {height_mm: 0.025, roll_deg: 0.05, pitch_deg: 0.05, x_mm: 0.25, y_mm: 0.2, yaw_deg: 0.1}
+press: {depth_mm: 0.05, roll_deg: 0.2, pitch_deg: 0.2, x_mm: 0.2, y_mm: 0.2}
 robot: {repeatability_mm: 0.1, encoder_noise_rad: 2.0e-5}

@@ -34,7 +34,7 @@ def test_lerobot_layout_and_info(quick_dataset):
     assert set(info["splits"]) == {"train", "validation", "test"}
     prov = json.loads((ds / "meta" / "provenance.json").read_text())
     assert prov["seed"] == 0 and prov["versions"]["pybullet"] and prov["git_commit"]
-    assert prov["config"]["perturbation"]["name"] == "paper"
+    assert prov["config"]["perturbation"]["name"] == "hard"  # the quick experiment's profile
     summary = json.loads((root / "summary.json").read_text())
     assert summary["ours"]["groups"] == 9 and summary["paper"]["groups"] == 1040
     assert list((root / "shards" / "shard-000").glob("recording-*.rrd"))

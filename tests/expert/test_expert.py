@@ -66,7 +66,7 @@ def test_design_is_split_by_plate_and_locations_are_spread(en01):
 
 def test_collect_config_profiles_and_errors():
     cfg = collect_config()
-    assert cfg.experiment == "quick" and cfg.n_shards == 2 and cfg.perturbation.name == "paper"
+    assert cfg.experiment == "quick" and cfg.n_shards == 2 and cfg.perturbation.name == "hard"  # demos: hard
     with pytest.raises(ValueError, match="shard=5"):
         collect_config("shard=5")
     with pytest.raises(ValueError, match="expert.patience"):

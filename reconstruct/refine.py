@@ -9,8 +9,10 @@ area A at the map's resolution) is
   pixel coordinates into n centres (seeded from the component's principal axis, deterministic);
 * otherwise kept as one dot at its centroid (incomplete dots included).
 
-Every kept centre is drawn as the nominal dot disc in ``M_r``. The thresholds were chosen on the
-validation plates (README) and are fixed before testing.
+Every kept centre is drawn as the nominal dot disc in ``M_r``. The thresholds are fixed in config
+and were set from the nominal dot area (a fused dot covers ≈ 1 A, a merged pair ≈ 2–2.5 A, a
+tile-boundary fragment well under 0.25 A); they were not changed after looking at the online
+(test) plates. A written selection procedure on the validation plates is still to be done.
 """
 
 from __future__ import annotations

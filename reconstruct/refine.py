@@ -9,10 +9,11 @@ area A at the map's resolution) is
   pixel coordinates into n centres (seeded from the component's principal axis, deterministic);
 * otherwise kept as one dot at its centroid (incomplete dots included).
 
-Every kept centre is drawn as the nominal dot disc in ``M_r``. The thresholds are fixed in config
-and were set from the nominal dot area (a fused dot covers ≈ 1 A, a merged pair ≈ 2–2.5 A, a
-tile-boundary fragment well under 0.25 A); they were not changed after looking at the online
-(test) plates. A written selection procedure on the validation plates is still to be done.
+Every kept centre is drawn as the nominal dot disc in ``M_r``. The thresholds were selected on the
+*validation* plates (en03, zh03) with single presses — the strategy with the most defective tiles —
+by the reconstruction they give (README, "Selecting the refinement thresholds"): ``min_area_frac``
+0.05/0.10 → 98.5 %, 0.15 → 98.0 %, 0.25 → 97.5 %, 0.35 → 97.0 %; ``merge_unit_frac`` (1.1–1.5) and
+``max_area_frac`` (5–10) made no difference. The values are fixed before reading the test plates.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ class RefineConfig:
     """Refinement thresholds (fractions of the nominal dot area)."""
 
     level: float = 0.5
-    min_area_frac: float = 0.25
+    min_area_frac: float = 0.10
     max_area_frac: float = 7.0
     merge_unit_frac: float = 1.25
 

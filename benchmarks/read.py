@@ -23,11 +23,11 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from expert.factory import _plate  # noqa: E402
 from learn import checkpoint  # noqa: E402
 from learn.model import MultiHeadPolicy  # noqa: E402
 from learn.reader import STRATEGIES, Policy, ReadConfig, read_line  # noqa: E402
 from learn.reading import ReadAppConfig, reconstruct_line  # noqa: E402
+from plates.builder import corpus_plate  # noqa: E402
 from twin.contact import ContactConfig  # noqa: E402
 from twin.inspector import Inspector  # noqa: E402
 from twin.perturbation import PerturbationConfig  # noqa: E402
@@ -39,7 +39,7 @@ def main() -> None:
     parser.add_argument("--policy", default=None)
     parser.add_argument("--lines", type=int, default=2)
     args = parser.parse_args()
-    plate, hm = _plate("en06")
+    plate, hm = corpus_plate("en06")
     if args.policy:
         policy = Policy(checkpoint.load(args.policy))
     else:

@@ -27,20 +27,11 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import pybullet as pb  # noqa: E402
 
-from plates.corpus import corpus  # noqa: E402
-from plates.heightmap import height_map  # noqa: E402
+from plates.builder import corpus_plate  # noqa: E402
 from twin.contact import ContactConfig, ideal_contact_pose, ideal_T_PS, perturbed_pose  # noqa: E402
 from twin.inspector import Inspector  # noqa: E402
 from twin.sensor import TactileSensor  # noqa: E402
 from twin.world import TwinWorld, _to_pb  # noqa: E402
-
-
-def corpus_plate(plate_id: str):
-    from plates.cli import PlateRequest, build_plate
-    from plates.config import PlateConfig
-
-    e = corpus()[plate_id]
-    return build_plate(PlateRequest(e.plate_id, e.language, list(e.lines)), PlateConfig(language=e.language))
 
 
 def bench_sensor(plate, hm, frames: int) -> dict:
@@ -132,8 +123,7 @@ def main() -> None:
     parser.add_argument("--presses", type=int, default=60)
     args = parser.parse_args()
     cv2.setNumThreads(1)
-    plate = corpus_plate("en01")
-    hm = height_map(plate)
+    plate, hm = corpus_plate("en01")
     sensor = bench_sensor(plate, hm, args.frames)
     camera = bench_camera(plate, args.camera_frames)
     press = bench_press(plate, hm, args.presses)

@@ -13,68 +13,14 @@ Re-running the same command resumes: finished shards and groups are skipped.
 
 from __future__ import annotations
 
-import json
-import logging
-import sys
-import time
-from pathlib import Path
-
 import hydra
 from omegaconf import DictConfig
 
 from expert.config import CollectAppConfig
-from expert.dataset import validate_dataset
-from expert.factory import PAPER, collect_shard, merge, summarise, try_merge_when_complete, validate_shards
+from expert.factory import collect
 from plates.hydra_app import to_object
 
-log = logging.getLogger(__name__)
-
-
-def _root(out_dir: str) -> Path:
-    p = Path(out_dir)
-    return p if p.is_absolute() else Path.cwd() / p
-
-
-def run(cfg: CollectAppConfig) -> int:
-    """Do what the config asks; returns the process exit status."""
-    if cfg.validate is not None:
-        target = _root(cfg.validate)
-        if (target / "meta" / "info.json").is_file():
-            problems = validate_dataset(target)
-        elif (target / "shards").is_dir():
-            problems = validate_shards(target, cfg.n_shards)
-        else:
-            problems = [f"{target}: neither a dataset (meta/info.json) nor a collection folder (shards/)"]
-        for p in problems:
-            print(f"INVALID: {p}", file=sys.stderr)
-        if not problems:
-            print(f"valid: {target}")
-        return 1 if problems else 0
-    root = _root(cfg.out_dir)
-    root.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    if cfg.merge:
-        path = merge(cfg, root)
-    elif cfg.shard is not None:
-        collect_shard(cfg, root, cfg.shard)
-        path = try_merge_when_complete(cfg, root)
-        if path is None:
-            print(f"shard {cfg.shard} complete in {root}; the dataset is merged when all {cfg.n_shards} shards are")
-            return 0
-    else:
-        for s in range(cfg.n_shards):
-            collect_shard(cfg, root, s)
-        path = merge(cfg, root)
-    summary = summarise(root, round(time.perf_counter() - t0, 2))
-    ours = summary["ours"]
-    print(f"dataset: {path}")
-    print(f"groups {ours['groups']} (paper {PAPER['groups']}), images {ours['images']} ({PAPER['images']}), "
-          f"accepted {ours['accepted']} ({PAPER['accepted']}), rejected {ours['rejected']} ({PAPER['rejected']}), "
-          f"images/group {ours['images_per_group']} ({PAPER['images'] / PAPER['groups']:.2f}), "
-          f"groups given up {ours['unaccepted_groups']}")
-    print(f"summary: {root / 'summary.json'}")
-    log.info("summary %s", json.dumps(summary))
-    return 0
+run = collect  # the app's entry point; tests and scripts call it as expert.cli.run
 
 
 @hydra.main(version_base="1.3", config_path="pkg://conf", config_name="collect")

@@ -25,7 +25,7 @@ import logging
 import os
 import platform
 import shutil
-import subprocess
+import sys
 import tempfile
 import time
 from importlib import metadata
@@ -45,7 +45,6 @@ from expert.dataset import (
     TASKS_FILE,
     UNACCEPTED_FILE,
     DatasetError,
-    atomic_write_json,
     atomic_write_table,
     compute_stats,
     encode_png,
@@ -56,11 +55,9 @@ from expert.dataset import (
 )
 from expert.design import Collection, collections, locations
 from expert.expert import GroupResult, ScriptedExpert
-from plates.cli import PlateRequest, build_plate
-from plates.config import PlateConfig
-from plates.corpus import corpus
-from plates.heightmap import height_map
-from plates.io import plate_to_dict
+from plates.builder import corpus_plate
+from plates.hydra_app import git_commit
+from plates.io import atomic_write_json, plate_to_dict
 from twin.inspector import DEFECTS, Inspector
 from twin.kinematics import pose_delta
 from twin.perturbation import placement_error_vector, plate_centre_mm, sample_placement_error
@@ -87,14 +84,6 @@ def group_name(c: Collection, line: int, k: int) -> str:
 
 def _seed(*parts: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(p) for p in parts]))
-
-
-def _plate(plate_id: str):
-    e = corpus().get(plate_id)
-    if e is None:
-        raise ValueError(f"design: plate {plate_id!r} is not a corpus plate ({list(corpus())})")
-    plate = build_plate(PlateRequest(e.plate_id, e.language, list(e.lines)), PlateConfig(language=e.language))
-    return plate, height_map(plate)
 
 
 def group_table(g: GroupResult, c: Collection, seed: int, placement: dict) -> pa.Table:
@@ -170,7 +159,7 @@ def collect_shard(cfg: CollectAppConfig, root: Path, shard: int) -> dict:
             bar.update(skipped)
             if not remaining:
                 continue
-            plate, hm = _plate(c.plate_id)
+            plate, hm = corpus_plate(c.plate_id)
             centre = plate_centre_mm(plate)
             T_err = sample_placement_error(cfg.perturbation, _seed(cfg.seed, c.index, 1 << 20), centre)
             T_BP = world.place_plate(plate, hm, T_err)
@@ -246,14 +235,6 @@ def _versions() -> dict:
     return out
 
 
-def _git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
-                              cwd=Path(__file__).resolve().parent).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def merge(cfg: CollectAppConfig, root: Path) -> Path:
     """Merge all complete shards into ``<root>/dataset`` (atomically); returns its path."""
     problems = validate_shards(root, cfg.n_shards)
@@ -314,8 +295,8 @@ def merge(cfg: CollectAppConfig, root: Path) -> Path:
         "config": OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True),
         "seed": cfg.seed, "seeding": "placement: SeedSequence([seed, collection, 2**20]); group: SeedSequence([seed, "
         "collection, line, location]); sensor noise bank: seed",
-        "git_commit": _git_commit(), "versions": _versions(),
-        "plates": {pid: plate_to_dict(_plate(pid)[0]) for pid in plates},
+        "git_commit": git_commit(), "versions": _versions(),
+        "plates": {pid: plate_to_dict(corpus_plate(pid)[0]) for pid in plates},
         "re_render": "twin.sensor.TactileSensor(config.twin.sensor, noise_seed=seed).render(height_map(plate), "
         "sim.T_PS, None, noise_window=sim.noise_window).image == observation.image",
     }
@@ -383,4 +364,48 @@ def try_merge_when_complete(cfg: CollectAppConfig, root: Path) -> Path | None:
         lock.unlink(missing_ok=True)
 
 
-__all__ = ["collect_shard", "merge", "summarise", "try_merge_when_complete", "validate_shards"]
+def _root(out_dir: str) -> Path:
+    p = Path(out_dir)
+    return p if p.is_absolute() else Path.cwd() / p
+
+
+def collect(cfg: CollectAppConfig) -> int:
+    """Do what a ``braille-collect`` config asks (validate, merge, one shard or all); returns the exit status."""
+    if cfg.validate is not None:
+        target = _root(cfg.validate)
+        if (target / "meta" / "info.json").is_file():
+            problems = validate_dataset(target)
+        elif (target / "shards").is_dir():
+            problems = validate_shards(target, cfg.n_shards)
+        else:
+            problems = [f"{target}: neither a dataset (meta/info.json) nor a collection folder (shards/)"]
+        for p in problems:
+            print(f"INVALID: {p}", file=sys.stderr)
+        if not problems:
+            print(f"valid: {target}")
+        return 1 if problems else 0
+    root = _root(cfg.out_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if cfg.merge:
+        path = merge(cfg, root)
+    elif cfg.shard is not None:
+        collect_shard(cfg, root, cfg.shard)
+        path = try_merge_when_complete(cfg, root)
+        if path is None:
+            print(f"shard {cfg.shard} complete in {root}; the dataset is merged when all {cfg.n_shards} shards are")
+            return 0
+    else:
+        for s in range(cfg.n_shards):
+            collect_shard(cfg, root, s)
+        path = merge(cfg, root)
+    summary = summarise(root, round(time.perf_counter() - t0, 2))
+    ours = summary["ours"]
+    print(f"dataset: {path}")
+    print(f"groups {ours['groups']} (paper {PAPER['groups']}), images {ours['images']} ({PAPER['images']}), "
+          f"accepted {ours['accepted']} ({PAPER['accepted']}), rejected {ours['rejected']} ({PAPER['rejected']}), "
+          f"images/group {ours['images_per_group']} ({PAPER['images'] / PAPER['groups']:.2f}), "
+          f"groups given up {ours['unaccepted_groups']}")
+    print(f"summary: {root / 'summary.json'}")
+    log.info("summary %s", json.dumps(summary))
+    return 0

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import logging
-import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +26,7 @@ from expert.config import CollectAppConfig
 from learn.config import TrainAppConfig
 from learn.reading import ReadAppConfig
 from plates.config import PlatesAppConfig
-from plates.hydra_app import to_object
+from plates.hydra_app import git_commit, to_object
 from twin.perturbation import PerturbationConfig
 
 log = logging.getLogger(__name__)
@@ -64,20 +63,12 @@ class PipelineAppConfig:
 ConfigStore.instance().store(name="pipeline_schema", node=PipelineAppConfig)
 
 
-def _git() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10,
-                              cwd=Path(__file__).resolve().parent).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
     """Run the stages; returns the path of ``report.md``."""
-    from expert.cli import run as collect_run
+    from expert.factory import collect as collect_run
     from learn.reading import run_reading
     from learn.train import train
-    from plates.cli import run as plates_run
+    from plates.builder import run as plates_run
 
     root.mkdir(parents=True, exist_ok=True)
     timings_path = root / "timings.json"
@@ -120,7 +111,7 @@ def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
 
 def write_report(cfg: PipelineAppConfig, root: Path, timings: dict) -> Path:
     """``report.md`` from the stages' outputs."""
-    parts = [f"# braille-twin report — pipeline={cfg.profile}, seed {cfg.seed}, commit {_git()}", ""]
+    parts = [f"# braille-twin report — pipeline={cfg.profile}, seed {cfg.seed}, commit {git_commit(short=True)}", ""]
     summary = root / "collect" / "summary.json"
     if summary.is_file():
         s = json.loads(summary.read_text())

@@ -117,8 +117,7 @@ def read_line(world: TwinWorld, plate: Plate, line: int, strategy: str, policy: 
         t_max = 1 if strategy == "single" else cfg.t_max
         for _t in range(t_max):
             try:
-                world.check_safety(u)
-                res = world.press(u)
+                res = world.press(u)  # checks the safety envelope before any motion
             except (UnsafeContactError, IKError):
                 break
             if strategy == "oracle":

@@ -14,6 +14,7 @@ from tqdm import tqdm
 
 from learn import checkpoint
 from learn.reader import STRATEGIES, LineReading, Policy, ReadConfig, estimated_T_PS, read_line
+from plates.builder import corpus_plate
 from plates.corpus import corpus
 from plates.layout import Plate, line_extent_mm
 from reconstruct.cells import CellConfig, cell_boxes, read_cells
@@ -219,8 +220,6 @@ def bar_chart(table: dict, path: Path) -> None:
 
 def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
     """Every strategy over every online plate and line; writes table2.json/md, figures, retained sets, rrd."""
-    from expert.factory import _plate
-
     policy = None
     if any(s != "oracle" for s in cfg.strategies):
         policy = Policy(checkpoint.load(cfg.policy))
@@ -244,7 +243,7 @@ def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
             bar = tqdm(jobs, desc=f"read {strategy}", unit="line", disable=not cfg.progress)
             placed = None
             for pid, j in bar:
-                plate, hm = _plate(pid)
+                plate, hm = corpus_plate(pid)
                 if placed != pid:  # one placement per plate, the same for every strategy
                     idx = list(corpus()).index(pid)
                     T_err = sample_placement_error(cfg.perturbation, np.random.default_rng([cfg.seed, idx, 7]),

@@ -13,147 +13,14 @@ with the cells and sensing-window locations of every line.
 
 from __future__ import annotations
 
-import json
-import logging
-import time
-from dataclasses import dataclass
-from pathlib import Path
-
 import hydra
 from omegaconf import DictConfig
-from tqdm import tqdm
 
-from plates.config import PlateConfig, PlatesAppConfig, register_configs
-from plates.corpus import select
-from plates.geometry import DEFAULT_PRESET
-from plates.heightmap import height_map
+from plates.builder import run
+from plates.config import PlatesAppConfig, register_configs
 from plates.hydra_app import output_dir, to_object
-from plates.io import heightmap_bytes, plate_to_dict, write_plate_dir
-from plates.layout import Margins, Plate, layout_plate, window_centres_mm
-from plates.mesh import counter_plate_mesh, plate_mesh
-from plates.preview import render_preview
-from plates.translate import DEFAULT_TABLE, TABLES
 
-log = logging.getLogger(__name__)
 register_configs()
-
-
-@dataclass(frozen=True)
-class PlateRequest:
-    """What to build: id, language and the text lines."""
-
-    plate_id: str
-    language: str
-    lines: list[str]
-
-
-def read_text_file(path: str) -> list[str]:
-    """Plate lines from a UTF-8 file, one per text line (trailing blank lines are ignored).
-
-    Raises:
-        FileNotFoundError: if the file is missing.
-        ValueError: if it is not UTF-8 or has no text.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"plate.text_file={path!r}: no such file")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"plate.text_file={path!r}: not valid UTF-8 ({exc.reason} at byte {exc.start})") from None
-    lines = [ln.rstrip("\r") for ln in text.removeprefix("\ufeff").split("\n")]
-    while lines and not lines[-1].strip():
-        lines.pop()
-    if not lines:
-        raise ValueError(f"plate.text_file={path!r}: the file has no text")
-    return lines
-
-
-def requests_from(cfg: PlatesAppConfig) -> list[PlateRequest]:
-    """The plates a config asks for: its own lines or text file, else the corpus selection."""
-    pc = cfg.plate
-    if pc.lines is not None:
-        return [PlateRequest(pc.plate_id or "plate", pc.language, list(pc.lines))]
-    if pc.text_file is not None:
-        return [PlateRequest(pc.plate_id or Path(pc.text_file).stem, pc.language, read_text_file(pc.text_file))]
-    return [PlateRequest(e.plate_id, e.language, list(e.lines)) for e in select(cfg.corpus.ids, cfg.corpus.language)]
-
-
-def build_plate(req: PlateRequest, pc: PlateConfig) -> Plate:
-    """Lay out one plate.
-
-    For corpus plates of the other language, ``plate.table`` is ignored and the language's default
-    table is used; preset, geometry overrides, margins and size apply to all plates.
-    """
-    table = pc.table if pc.table is not None and TABLES[pc.table][0] == req.language else DEFAULT_TABLE[req.language]
-    preset = pc.preset or DEFAULT_PRESET[req.language]
-    m = pc.margins
-    return layout_plate(
-        req.lines,
-        table=table,
-        language=req.language,
-        geometry=pc.geometry_resolved(req.language),
-        preset=preset,
-        plate_id=req.plate_id,
-        margins=Margins(m.left_mm, m.right_mm, m.top_mm, m.bottom_mm),
-        size_mm=tuple(pc.size_mm) if pc.size_mm is not None else None,
-        max_cells_per_line=pc.max_cells_per_line,
-        wrap=pc.wrap,
-    )
-
-
-def plate_files(plate: Plate, cfg: PlatesAppConfig) -> dict[str, bytes]:
-    """Every output file of a plate, built in memory (nothing is written if any step fails)."""
-    mc = cfg.mesh
-    body = plate_mesh(plate, mc.tolerance_mm, mc.segments, mc.rings)
-    hm = height_map(plate, cfg.heightmap.resolution_mm)
-    files = {
-        "plate.json": json.dumps(plate_to_dict(plate), ensure_ascii=False, indent=1).encode("utf-8"),
-        "plate.stl": body.export(file_type="stl"),
-        "heightmap.npz": heightmap_bytes(hm),
-    }
-    if mc.counter_plate:
-        counter = counter_plate_mesh(plate, mc.counter_clearance_mm, mc.tolerance_mm, mc.segments, mc.rings)
-        files["counter_plate.stl"] = counter.export(file_type="stl")
-    if cfg.preview:
-        files["preview.png"] = render_preview(plate, hm)
-    return files
-
-
-def index_entry(plate: Plate, cfg: PlatesAppConfig) -> dict:
-    """One plate's line in ``plates.json``."""
-    tc = cfg.trajectory
-    return {
-        "language": plate.language,
-        "table": plate.table,
-        "preset": plate.preset,
-        "plate_size_mm": [round(v, 3) for v in plate.size_mm],
-        "cells_per_line": [len(line.cells) for line in plate.lines],
-        "locations_per_line": [
-            len(window_centres_mm(line, plate.geometry, tc.window_width_mm, tc.step_mm)) for line in plate.lines
-        ],
-    }
-
-
-def run(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
-    """Build and write every requested plate; returns the index written to ``plates.json``."""
-    index: dict[str, dict] = {}
-    reqs = requests_from(cfg)
-    bar = tqdm(reqs, desc="plates", unit="plate", disable=len(reqs) < 2)
-    for req in bar:
-        t0 = time.perf_counter()
-        plate = build_plate(req, cfg.plate)
-        write_plate_dir(out_dir, plate.plate_id, plate_files(plate, cfg))
-        index[plate.plate_id] = index_entry(plate, cfg) | {"seconds": round(time.perf_counter() - t0, 3)}
-        bar.set_postfix(plate=plate.plate_id, dots=len(plate.dot_centres()))
-    existing = {}
-    index_path = out_dir / "plates.json"
-    if index_path.is_file():
-        existing = json.loads(index_path.read_text(encoding="utf-8"))
-    tmp = index_path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(existing | index, ensure_ascii=False, indent=1), encoding="utf-8")
-    tmp.replace(index_path)
-    return index
 
 
 @hydra.main(version_base="1.3", config_path="pkg://conf", config_name="plates")

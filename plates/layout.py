@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -113,14 +114,21 @@ class Plate:
         return np.concatenate(pts) if pts else np.zeros((0, 2))
 
     def dot_table(self) -> np.ndarray:
-        """Every dot *position* (raised or not) as rows ``(line, cell, dot, x, y, raised)``."""
+        """Every dot *position* (raised or not) as rows ``(line, cell, dot, x, y, raised)`` (read-only, cached)."""
+        return self._dot_table
+
+    @cached_property
+    def _dot_table(self) -> np.ndarray:
+        # built once per plate: the inspector asks for it on every image
         rows = []
         for j, line in enumerate(self.lines):
             for k, cell in enumerate(line.cells):
                 xy = all_dot_positions(cell, self.geometry)
                 for n in range(6):
                     rows.append((j, k, n + 1, xy[n, 0], xy[n, 1], cell.mask >> n & 1))
-        return np.array(rows, dtype=float).reshape(-1, 6)
+        table = np.array(rows, dtype=float).reshape(-1, 6)
+        table.setflags(write=False)
+        return table
 
 
 def all_dot_positions(cell: Cell, g: BrailleGeometry) -> np.ndarray:

@@ -13,7 +13,6 @@ yellow spurious) and its verdict. ``press.json`` lists every press; ``press.rrd`
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
@@ -23,12 +22,10 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from plates.cli import PlateRequest, build_plate
-from plates.config import PlateConfig
+from plates.builder import corpus_plate
 from plates.corpus import corpus
-from plates.heightmap import height_map
 from plates.hydra_app import output_dir, to_object
-from plates.io import load_heightmap, load_plate
+from plates.io import atomic_write_json, load_heightmap, load_plate
 from plates.layout import Plate
 from twin.config import PressAppConfig, register_configs
 from twin.contact import ideal_contact_pose, ideal_T_PS, perturbed_pose
@@ -47,12 +44,9 @@ def load_or_build_plate(plate_id: str, plate_dir: str | None) -> tuple[Plate, ob
     if plate_dir is not None:
         d = Path(plate_dir) / plate_id if (Path(plate_dir) / plate_id).is_dir() else Path(plate_dir)
         return load_plate(d), load_heightmap(d / "heightmap.npz")
-    entries = corpus()
-    if plate_id not in entries:
-        raise ValueError(f"plate_id={plate_id!r}: not a corpus plate ({list(entries)}); give plate_dir=...")
-    e = entries[plate_id]
-    plate = build_plate(PlateRequest(e.plate_id, e.language, list(e.lines)), PlateConfig(language=e.language))
-    return plate, height_map(plate)
+    if plate_id not in corpus():
+        raise ValueError(f"plate_id={plate_id!r}: not a corpus plate ({list(corpus())}); give plate_dir=...")
+    return corpus_plate(plate_id)
 
 
 def tile(image: np.ndarray, inspection: Inspection | None, caption: str, scale: float = 0.5) -> np.ndarray:
@@ -126,9 +120,7 @@ def run(cfg: PressAppConfig, out: Path) -> dict:
         "perturbation": cfg.perturbation.name, "placement_error": placement_error_vector(T_err, centre),
         "accepted": accepted, "presses": records,
     }
-    tmp = out / "press.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=1), encoding="utf-8")
-    tmp.replace(out / "press.json")
+    atomic_write_json(out / "press.json", summary, sort_keys=False)
     return summary
 
 

@@ -43,7 +43,6 @@ from twin.contact import ContactConfig, contact_depth_and_tilt
 from twin.kinematics import (
     JOINT_EFFORT_NM,
     JOINT_LIMITS_RAD,
-    JOINT_VELOCITY_RAD_S,
     forward_kinematics,
     invert,
     matrix_to_pose,
@@ -383,5 +382,3 @@ class TwinWorld:
             self.T_BP_actual = state["T_BP_actual"].copy()
             p, q = _to_pb(self.T_BP_actual)
             pb.resetBasePositionAndOrientation(self.plate_body, p, q, physicsClientId=self.client)
-
-    max_velocity_rad_s = JOINT_VELOCITY_RAD_S

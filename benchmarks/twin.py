@@ -3,9 +3,12 @@
     .venv/bin/python -m benchmarks.twin [--frames 200] [--presses 60]
 
 * ``sensor``: frames/s of :class:`twin.sensor.TactileSensor` at 700 × 400 on one core
-  (``cv2.setNumThreads(1)``), for the paper's image path (``rgb=False``: penetration, spreading, shear,
-  luminance optics, contrast mapping, force) and with the colour image too (``rgb=True``), at a tilted,
-  offset contact on corpus plate en01.
+  (``cv2.setNumThreads(1)``; the compiled kernels are single-threaded), for the paper's image path
+  (``rgb=False``: penetration, spreading, shear, luminance optics, contrast mapping, force) at the ideal
+  contact of corpus plate en01 and at a tilted (0.4°, −0.3°, 0.5°), offset, 0.05 mm deeper contact where
+  the gel meets the base in one corner (the costly case), and there with the colour image too
+  (``rgb=True``). ``first_frame_s``: the first frame of a process (kernels loaded from numba's cache, or
+  compiled on a machine's very first run).
 * ``camera``: PyBullet's TinyRenderer depth camera (``getCameraImage``, ``ER_TINY_RENDERER``) at the
   same resolution looking at the same plate (slab box + one sphere per dot) from the sensor pose,
   measured in the same run; ``ratio`` = sensor frames/s ÷ camera frames/s (target ≥ 40, ≥ 500 frames/s).
@@ -35,15 +38,20 @@ from twin.world import TwinWorld, _to_pb  # noqa: E402
 
 
 def bench_sensor(plate, hm, frames: int) -> dict:
+    t0 = time.perf_counter()
     sensor = TactileSensor()
-    T = ideal_T_PS(plate, 1, 3, ContactConfig())
+    ideal = ideal_T_PS(plate, 1, 3, ContactConfig())
+    sensor.render(hm, ideal, np.random.default_rng(0))
+    first = time.perf_counter() - t0  # construction + height-map block maxima + loading (or compiling) kernels
     from scipy.spatial.transform import Rotation
 
-    T[:3, :3] = Rotation.from_euler("xyz", [0.4, -0.3, 0.5], degrees=True).as_matrix()
-    T[:3, 3] += [0.3, -0.2, 0.05]
+    tilted = ideal.copy()
+    tilted[:3, :3] = Rotation.from_euler("xyz", [0.4, -0.3, 0.5], degrees=True).as_matrix()
+    tilted[:3, 3] += [0.3, -0.2, 0.05]
     rng = np.random.default_rng(0)
     out = {}
-    for name, rgb in (("image_path", False), ("with_rgb", True)):
+    for name, T, rgb in (("ideal_contact", ideal, False), ("tilted_deep", tilted, False),
+                         ("tilted_deep_with_rgb", tilted, True)):
         for _ in range(5):
             sensor.render(hm, T, rng, rgb=rgb)
         t0 = time.perf_counter()
@@ -51,6 +59,7 @@ def bench_sensor(plate, hm, frames: int) -> dict:
             sensor.render(hm, T, rng, rgb=rgb)
         dt = (time.perf_counter() - t0) / frames
         out[name] = {"ms_per_frame": round(dt * 1000, 3), "frames_per_s": round(1 / dt, 1)}
+    out["first_frame_s"] = round(first, 3)
     return out
 
 
@@ -134,7 +143,7 @@ def main() -> None:
         "sensor": sensor,
         "camera_tinyrenderer_depth": camera,
         "ratio_sensor_over_camera": {
-            k: round(v["frames_per_s"] / camera["frames_per_s"], 1) for k, v in sensor.items()
+            k: round(v["frames_per_s"] / camera["frames_per_s"], 1) for k, v in sensor.items() if isinstance(v, dict)
         },
         "targets": {"sensor_frames_per_s": 500, "ratio": 40},
         "press_cycle": press,

@@ -9,6 +9,7 @@ The default resolution is the tactile sensor's: 24.5 mm / 700 px = 0.035 mm/px.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,13 @@ class HeightMap:
     elevation_mm: np.ndarray
     resolution_mm: float
     origin_mm: tuple[float, float]
+
+    @functools.cached_property
+    def block_max(self) -> np.ndarray:
+        """Maximum elevation over 8 × 8-pixel blocks (lets renderers skip flat regions), computed once."""
+        from twin._kernels import block_max
+
+        return block_max(self.elevation_mm)
 
     @property
     def shape(self) -> tuple[int, int]:

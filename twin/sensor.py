@@ -41,6 +41,11 @@ The model, step by step (each step is a documented, configurable physical effect
    contact gives ≈ 0.5 N and pressing the base adds several newtons (the G1-WS range is 0–25 N).
 
 Everything random comes from the ``numpy.random.Generator`` passed to :meth:`TactileSensor.render`.
+
+Implementation: steps 1, 3 and 4 (with the quantisation and the histogram of step 5) run as compiled,
+single-threaded per-pixel kernels (:mod:`twin._kernels`, numba); penetration skips the tiles that
+provably cannot touch the plate. The OpenCV formulation (:meth:`TactileSensor.luminance_images`) is
+the reference the kernels are tested against, and the path taken with markers.
 """
 
 from __future__ import annotations
@@ -52,6 +57,7 @@ import cv2
 import numpy as np
 
 from plates.heightmap import HeightMap
+from twin import _kernels
 
 IMAGE_W, IMAGE_H = 700, 400
 WIDTH_MM, HEIGHT_MM = 24.5, 15.0
@@ -153,15 +159,18 @@ class TactileFrame:
     noise_window: tuple[int, int, int] = (0, 0, 0)
 
 
-def contrast_map(gray: np.ndarray, low_pct: float = 2.0, high_pct: float = 98.0, min_range: float = 1.0) -> np.ndarray:
+def contrast_map(gray: np.ndarray, low_pct: float = 2.0, high_pct: float = 98.0, min_range: float = 1.0,
+                 hist: np.ndarray | None = None) -> np.ndarray:
     """Map the ``low_pct`` percentile to 0 and the ``high_pct`` one to 255 (uint8 in, uint8 out).
 
     Percentiles come from the 256-bin histogram (exact for uint8 input) so the mapping costs a
-    histogram and a lookup table; ``min_range`` keeps the stretch finite on flat frames.
+    histogram and a lookup table; ``min_range`` keeps the stretch finite on flat frames. ``hist``:
+    the 256-bin histogram of ``gray`` when the caller has it already.
     """
     if gray.dtype != np.uint8:
         raise TypeError(f"contrast_map needs uint8, got {gray.dtype}")
-    hist = cv2.calcHist([gray], [0], None, [256], [0, 256]).ravel()
+    if hist is None:
+        hist = cv2.calcHist([gray], [0], None, [256], [0, 256]).ravel()
     cdf = np.cumsum(hist) / gray.size
     lo = float(np.searchsorted(cdf, low_pct / 100.0))
     hi = float(np.searchsorted(cdf, high_pct / 100.0))
@@ -227,13 +236,19 @@ class TactileSensor:
                 cv2.circle(mask, (u, v), rad, 1.0, -1, lineType=cv2.LINE_AA)
         return mask
 
-    def _spread(self, delta: np.ndarray) -> np.ndarray:
-        """``κ·G_σ ∗ δ``, blurred at quarter resolution (σ is tens of pixels; the result is smooth)."""
+    SPREAD_FACTOR = 4  # the spreading is computed on a grid this many times coarser
+
+    def _spread(self, delta: np.ndarray, coarse: np.ndarray | None = None) -> np.ndarray:
+        """``κ·G_σ ∗ δ``, blurred at quarter resolution (σ is tens of pixels; the result is smooth).
+
+        ``coarse``: δ already averaged over the coarse grid's blocks (``INTER_AREA``), when the caller has it.
+        """
         cfg = self.cfg
         if cfg.spread_mm <= 0 or cfg.spread_gain <= 0:
             return np.zeros_like(delta)
-        f = 4
-        small = cv2.resize(delta, (cfg.width_px // f, cfg.height_px // f), interpolation=cv2.INTER_AREA)
+        f = self.SPREAD_FACTOR
+        small = coarse if coarse is not None and coarse.size else cv2.resize(
+            delta, (cfg.width_px // f, cfg.height_px // f), interpolation=cv2.INTER_AREA)
         small = cv2.GaussianBlur(small, (0, 0), sigmaX=cfg.spread_mm / cfg.pixel_x_mm / f,
                                  sigmaY=cfg.spread_mm / cfg.pixel_y_mm / f, borderType=cv2.BORDER_REPLICATE)
         return cv2.resize(cv2.multiply(small, float(cfg.spread_gain)), (cfg.width_px, cfg.height_px),
@@ -257,6 +272,16 @@ class TactileSensor:
         if noise is not None:
             img = cv2.add(img, np.ascontiguousarray(noise))
         return img
+
+    def luminance_images(self, w: np.ndarray, noise: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """``(raw_gray, diff)`` uint8 from :meth:`_luminance` with OpenCV calls.
+
+        The reference implementation of the compiled :func:`twin._kernels.luminance` (tests compare the
+        two) and the path used with markers.
+        """
+        raw_gray = cv2.convertScaleAbs(cv2.max(self._luminance(w, noise), 0.0))  # saturating cast: the camera clips
+        diff = cv2.convertScaleAbs(cv2.max(cv2.subtract(raw_gray.astype(np.float32), self.reference_gray), 0.0))
+        return raw_gray, diff
 
     def _optics(self, w: np.ndarray, noise: np.ndarray | None) -> np.ndarray:
         """Raw camera image (float32 (H, W, 3), unclipped) of a membrane displaced by ``w`` (mm)."""
@@ -292,21 +317,23 @@ class TactileSensor:
         # pixel (u, v) → P (x, y): x = t_x + R00·(u − cu)·px + R01·(v − cv)·py, likewise y; → height-map pixels
         A = np.array([[R[0, 0] * px, R[0, 1] * py], [R[1, 0] * px, R[1, 1] * py]]) / res
         b = (t[:2] - np.asarray(heightmap.origin_mm)) / res - A @ np.array([cu, cv_])
-        M = np.hstack([A, b[:, None]])  # maps destination pixel → source pixel
-        elev = cv2.warpAffine(heightmap.elevation_mm, M, (cfg.width_px, cfg.height_px),
-                              flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
-                              borderValue=0.0)
-        plane = cv2.addWeighted(self.xs_full, float(R[2, 0]), self.ys_full, float(R[2, 1]), float(t[2]))  # z_P
-        delta = cv2.max(cv2.add(plane, elev), 0.0)  # (H, W) mm
-        w = cv2.max(delta, self._spread(delta))
-        # shear: tilt of the gel plane relative to the plate, as a gradient of depth (dimensionless)
+        # gel plane depth z_P at pixel (u, v) = t_z + R20·(u − cu)·px + R21·(v − cv)·py
+        pu, pv = float(R[2, 0]) * px, float(R[2, 1]) * py
+        delta = np.zeros((cfg.height_px, cfg.width_px), np.float32)
+        f = self.SPREAD_FACTOR
+        exact = cfg.height_px % f == 0 and cfg.width_px % f == 0  # block means are INTER_AREA only then
+        coarse = np.zeros((cfg.height_px // f, cfg.width_px // f) if exact else (0, 0), np.float32)
+        total = _kernels.penetration(heightmap.elevation_mm, heightmap.block_max,
+                                     float(A[0, 0]), float(A[0, 1]), float(b[0]), float(A[1, 0]), float(A[1, 1]),
+                                     float(b[1]), float(t[2]) - pu * cu - pv * cv_, pu, pv, delta, coarse)
+        w = cv2.max(delta, self._spread(delta, coarse))
+        # shear: tilt of the gel plane relative to the plate, as a gradient of depth (dimensionless);
+        # tangential displacement s = ζ·w·tilt (mm): deeper points move further; w(x − s) ≈ w − s·∇w
         tilt = (float(R[2, 0]), float(R[2, 1]))
         if cfg.shear_gain > 0 and math.hypot(*tilt) > 1e-6:
-            gx = cv2.Sobel(w, cv2.CV_32F, 1, 0, ksize=3, scale=1.0 / (8 * px))  # ∂w/∂x
-            gy = cv2.Sobel(w, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / (8 * py))
-            # tangential displacement s = ζ·w·tilt (mm): deeper points move further; w(x − s) ≈ w − s·∇w
-            drag = cv2.multiply(cv2.addWeighted(gx, tilt[0] * cfg.shear_gain, gy, tilt[1] * cfg.shear_gain, 0.0), w)
-            w = cv2.max(cv2.subtract(w, drag), 0.0)
+            sheared = np.empty_like(w)
+            _kernels.shear(w, tilt[0] * cfg.shear_gain / (8 * px), tilt[1] * cfg.shear_gain / (8 * py), sheared)
+            w = sheared
         if noise_window is None:
             k = int(rng.integers(self.NOISE_BANKS))
             oy, ox = (int(v) for v in rng.integers(self.NOISE_PAD, size=2))
@@ -315,13 +342,20 @@ class TactileSensor:
             if not (0 <= k < self.NOISE_BANKS and 0 <= oy < self.NOISE_PAD and 0 <= ox < self.NOISE_PAD):
                 raise ValueError(f"noise_window={noise_window}: allowed bank < {self.NOISE_BANKS}, offsets < "
                                  f"{self.NOISE_PAD}")
-        window = (k, slice(oy, oy + cfg.height_px), slice(ox, ox + cfg.width_px))
-        lum = self._luminance(w, self.noise_bank_gray[window])
-        raw_gray = cv2.convertScaleAbs(cv2.max(lum, 0.0))  # saturating cast to uint8: the camera clips
-        diff = cv2.max(cv2.subtract(raw_gray.astype(np.float32), self.reference_gray), 0.0)
-        image = contrast_map(cv2.convertScaleAbs(diff), cfg.contrast_low_pct, cfg.contrast_high_pct,
-                             cfg.contrast_min_range)
-        raw_rgb = cv2.convertScaleAbs(cv2.max(self._optics(w, self.noise_bank[window]), 0.0)) if rgb else None
-        force = float(cfg.gel_modulus_mpa / cfg.gel_thickness_mm * float(cv2.sumElems(delta)[0]) * px * py)
+        noise = self.noise_bank_gray[k]
+        if self.marker_dim is None:  # one compiled pass (markers multiply the shading: the OpenCV path below)
+            raw_gray, diff, hist = np.empty(w.shape, np.uint8), np.empty(w.shape, np.uint8), np.empty(256, np.int64)
+            lx, ly, lz = (float(v) for v in self.light_gray)
+            _kernels.luminance(w, 1.0 / (8 * px), 1.0 / (8 * py), lx, ly, lz, float(cfg.indent_gain_per_mm),
+                               self.background_gray_minus_lz, noise, oy, ox, raw_gray, diff, hist)
+        else:
+            raw_gray, diff = self.luminance_images(w, noise[oy:oy + cfg.height_px, ox:ox + cfg.width_px])
+            hist = None
+        image = contrast_map(diff, cfg.contrast_low_pct, cfg.contrast_high_pct, cfg.contrast_min_range, hist=hist)
+        raw_rgb = None
+        if rgb:
+            window = self.noise_bank[k, oy:oy + cfg.height_px, ox:ox + cfg.width_px]
+            raw_rgb = cv2.convertScaleAbs(cv2.max(self._optics(w, window), 0.0))
+        force = float(cfg.gel_modulus_mpa / cfg.gel_thickness_mm * total * px * py)
         return TactileFrame(depth_mm=w, raw_rgb=raw_rgb, raw_gray=raw_gray, image=image, force_n=force,
                             penetration_mm=delta, noise_window=(k, oy, ox))

@@ -1,0 +1,212 @@
+"""Compiled per-pixel kernels of the tactile sensor model (numba, one thread, no fastmath).
+
+Each kernel fuses the element-wise steps of one stage of :mod:`twin.sensor` into a single pass over
+the 700 × 400 frame, so that a frame costs a handful of passes instead of some thirty OpenCV/numpy
+calls. The mathematics is the one documented in :mod:`twin.sensor`; the stencils are OpenCV's
+(3 × 3 Sobel, ``BORDER_REFLECT_101``), images are rounded to nearest and saturated to 0..255 like
+``cv2.convertScaleAbs``. Compiled code is cached on disk (``cache=True``), so only the first process
+on a machine pays the compilation (seconds).
+
+Penetration is sparse (a few per cent of the pixels touch a dot), so :func:`penetration` skips
+16 × 16 tiles that provably cannot touch the plate: the highest elevation under a tile's footprint,
+read from the height map's block maxima, plus the deepest gel-plane point of the tile is ≤ 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy", "boundscheck": False}
+TILE = 8
+BLOCK = 8
+
+
+def block_max(elev: np.ndarray, block: int = BLOCK) -> np.ndarray:
+    """Maximum of ``elev`` over ``block × block`` blocks (the last row/column of blocks may be partial)."""
+    hh, hw = elev.shape
+    nh, nw = -(-hh // block), -(-hw // block)
+    padded = np.zeros((nh * block, nw * block), np.float32)
+    padded[:hh, :hw] = elev
+    return np.ascontiguousarray(padded.reshape(nh, block, nw, block).max(axis=(1, 3)))
+
+
+@njit(**_JIT)
+def _sample(elev, x, y):  # pragma: no cover - compiled
+    """Bilinear sample of ``elev`` at column ``x``, row ``y``; zero beyond the border."""
+    hh, hw = elev.shape
+    if x >= 0.0 and y >= 0.0 and x < hw - 1 and y < hh - 1:  # inside: truncation is floor
+        j0 = int(x)
+        i0 = int(y)
+        fx = x - j0
+        fy = y - i0
+        return ((elev[i0, j0] * (1.0 - fx) + elev[i0, j0 + 1] * fx) * (1.0 - fy)
+                + (elev[i0 + 1, j0] * (1.0 - fx) + elev[i0 + 1, j0 + 1] * fx) * fy)
+    x0 = math.floor(x)
+    y0 = math.floor(y)
+    fx = x - x0
+    fy = y - y0
+    i0 = int(y0)
+    j0 = int(x0)
+    if i0 < -1 or i0 >= hh or j0 < -1 or j0 >= hw:
+        return 0.0
+    e00 = elev[i0, j0] if (i0 >= 0 and j0 >= 0) else 0.0
+    e01 = elev[i0, j0 + 1] if (i0 >= 0 and j0 + 1 < hw) else 0.0
+    e10 = elev[i0 + 1, j0] if (i0 + 1 < hh and j0 >= 0) else 0.0
+    e11 = elev[i0 + 1, j0 + 1] if (i0 + 1 < hh and j0 + 1 < hw) else 0.0
+    return (e00 * (1.0 - fx) + e01 * fx) * (1.0 - fy) + (e10 * (1.0 - fx) + e11 * fx) * fy
+
+
+@njit(**_JIT)
+def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse):  # pragma: no cover - compiled
+    """Rigid penetration ``δ = max(0, z_P + e)`` of the undeformed gel plane; returns ``Σ δ`` (mm).
+
+    Pixel (u, v) samples the height map ``elev`` bilinearly at column ``a00·u + a01·v + b0`` and row
+    ``a10·u + a11·v + b1`` (zero outside, like ``cv2.warpAffine`` with a constant border); the gel
+    plane's depth is ``p0 + pu·u + pv·v``. ``bmax``: :func:`block_max` of ``elev``; ``out`` must
+    arrive filled with zeros (only tiles that can touch the plate are written). ``coarse`` (zeroed,
+    shape ``(H // f, W // f)`` for an integer factor f dividing H and W, or (0, 0) for none)
+    receives the mean of δ over f × f blocks: ``cv2.resize(δ, INTER_AREA)``, at no extra pass.
+    """
+    H, W = out.shape
+    hh, hw = elev.shape
+    nbh, nbw = bmax.shape
+    f = H // coarse.shape[0] if coarse.shape[0] > 0 else 0
+    total = 0.0
+    for tv in range(0, H, TILE):
+        v1 = min(tv + TILE, H)
+        for tu in range(0, W, TILE):
+            u1 = min(tu + TILE, W)
+            # footprint of the tile's corners in the height map, and the deepest gel-plane point
+            xmin = xmax = a00 * tu + a01 * tv + b0
+            ymin = ymax = a10 * tu + a11 * tv + b1
+            pmax = p0 + pu * tu + pv * tv
+            for cu, cv in ((u1 - 1, tv), (tu, v1 - 1), (u1 - 1, v1 - 1)):
+                x = a00 * cu + a01 * cv + b0
+                y = a10 * cu + a11 * cv + b1
+                xmin = min(xmin, x)
+                xmax = max(xmax, x)
+                ymin = min(ymin, y)
+                ymax = max(ymax, y)
+                pmax = max(pmax, p0 + pu * cu + pv * cv)
+            j0 = max(math.floor((xmin - 1.0) / BLOCK), 0)
+            j1 = min(math.floor((xmax + 1.0) / BLOCK), nbw - 1)
+            i0 = max(math.floor((ymin - 1.0) / BLOCK), 0)
+            i1 = min(math.floor((ymax + 1.0) / BLOCK), nbh - 1)
+            emax = 0.0
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    emax = max(emax, bmax[i, j])
+            if pmax + emax <= 0.0:  # ``out`` arrives zeroed
+                continue
+            inside = xmin >= 0.0 and ymin >= 0.0 and xmax < hw - 1 and ymax < hh - 1
+            for v in range(tv, v1):
+                cx = a01 * v + b0
+                cy = a11 * v + b1
+                pl = p0 + pv * v
+                o = out[v]
+                if emax == 0.0:  # flat base under the whole tile: the gel meets it along its plane
+                    for u in range(tu, u1):
+                        o[u] = max(pl + pu * u, 0.0)
+                elif inside:  # the whole footprint is inside the height map: no border tests
+                    for u in range(tu, u1):
+                        x = cx + a00 * u
+                        y = cy + a10 * u
+                        j = int(x)
+                        i = int(y)
+                        fx = x - j
+                        fy = y - i
+                        e = ((elev[i, j] * (1.0 - fx) + elev[i, j + 1] * fx) * (1.0 - fy)
+                             + (elev[i + 1, j] * (1.0 - fx) + elev[i + 1, j + 1] * fx) * fy)
+                        o[u] = max(pl + pu * u + e, 0.0)
+                else:
+                    for u in range(tu, u1):
+                        o[u] = max(pl + pu * u + _sample(elev, cx + a00 * u, cy + a10 * u), 0.0)
+                rs = 0.0
+                for c0 in range(tu, u1, max(f, 1)):
+                    cs = 0.0
+                    for u in range(c0, min(c0 + max(f, 1), u1)):
+                        cs += o[u]
+                    rs += cs
+                    if f:
+                        coarse[v // f, c0 // f] += cs
+                total += rs
+    if f:
+        coarse /= f * f
+    return total
+
+
+@njit(**_JIT)
+def _reflect(i, n):  # pragma: no cover - compiled
+    """OpenCV's BORDER_REFLECT_101 index for a 3 × 3 stencil."""
+    if i < 0:
+        return 1
+    if i >= n:
+        return n - 2
+    return i
+
+
+@njit(**_JIT)
+def shear(w, sx, sy, out):  # pragma: no cover - compiled
+    """``out = max(0, w − w·(sx·∂w/∂u + sy·∂w/∂v))``: the first-order tangential drag of a tilted press.
+
+    ``sx``, ``sy`` already include the Sobel normalisation (1 / (8·pixel pitch)) and the shear gain;
+    ``∂/∂u``, ``∂/∂v`` are unscaled 3 × 3 Sobel derivatives.
+    """
+    H, W = w.shape
+    fsx, fsy = np.float32(sx), np.float32(sy)
+    two, zero = np.float32(2.0), np.float32(0.0)
+    for v in range(H):
+        r0, r1, r2, o = w[_reflect(v - 1, H)], w[v], w[_reflect(v + 1, H)], out[v]
+        for u in range(1, W - 1):
+            gx = (r0[u + 1] - r0[u - 1]) + two * (r1[u + 1] - r1[u - 1]) + (r2[u + 1] - r2[u - 1])
+            gy = (r2[u - 1] - r0[u - 1]) + two * (r2[u] - r0[u]) + (r2[u + 1] - r0[u + 1])
+            c = r1[u]
+            o[u] = max(c - c * (fsx * gx + fsy * gy), zero)
+        for u, nb in ((0, 1), (W - 1, W - 2)):  # reflected columns: u ± 1 → the same neighbour, ∂/∂u = 0
+            gy = two * (r2[nb] - r0[nb]) + two * (r2[u] - r0[u])
+            c = r1[u]
+            o[u] = max(c - c * (fsy * gy), zero)
+
+
+@njit(**_JIT)
+def luminance(w, kx, ky, lx, ly, lz, gain, base, noise, oy, ox, raw, diff, hist):  # pragma: no cover
+    """Raw luminance image and its difference to the reference frame.
+
+    ``I = (lx·∂w/∂x + ly·∂w/∂y + lz) / |(∂w/∂x, ∂w/∂y, 1)| + gain·w + base + noise`` with
+    ``∂w/∂x = kx·Sobel_u``, ``∂w/∂y = ky·Sobel_v`` and ``base`` the background minus ``lz``;
+    ``raw = u8(I)``, ``diff = u8(raw − reference)``, ``u8``: to nearest, saturated to 0..255;
+    ``hist``: the 256-bin histogram of ``diff``. Per row, one loop computes I (branch-free, so it
+    vectorises), one quantises it and one counts.
+    """
+    H, W = w.shape
+    fkx, fky, flx, fly, flz, fg = (np.float32(kx), np.float32(ky), np.float32(lx), np.float32(ly),
+                                   np.float32(lz), np.float32(gain))
+    one, two, half, zero, top = np.float32(1.0), np.float32(2.0), np.float32(0.5), np.float32(0.0), np.float32(255.0)
+    row = np.empty(W, np.float32)
+    h = np.zeros((4, 256), np.int32)  # int32: twice as fast as int64 here; a frame has < 2³¹ pixels
+    for v in range(H):
+        r0, r1, r2 = w[_reflect(v - 1, H)], w[v], w[_reflect(v + 1, H)]
+        for u in range(1, W - 1):
+            gx = fkx * ((r0[u + 1] - r0[u - 1]) + two * (r1[u + 1] - r1[u - 1]) + (r2[u + 1] - r2[u - 1]))
+            gy = fky * ((r2[u - 1] - r0[u - 1]) + two * (r2[u] - r0[u]) + (r2[u + 1] - r0[u + 1]))
+            row[u] = (gx * flx + gy * fly + flz) / np.sqrt(gx * gx + gy * gy + one) + fg * r1[u]
+        for u, nb in ((0, 1), (W - 1, W - 2)):  # reflected columns: ∂/∂u = 0
+            gy = fky * (two * (r2[nb] - r0[nb]) + two * (r2[u] - r0[u]))
+            row[u] = (gy * fly + flz) / np.sqrt(gy * gy + one) + fg * r1[u]
+        b, n, ro, do = base[v], noise[oy + v, ox:ox + W], raw[v], diff[v]
+        for u in range(W):
+            q = np.int32(min(max(row[u] + b[u] + n[u] + half, zero), top))  # clip; truncation rounds to nearest
+            ro[u] = q
+            do[u] = np.int32(min(max(np.float32(q) - (b[u] + flz) + half, zero), top))
+        for u in range(0, W - 3, 4):  # interleaved counters break the store-to-load chains
+            h[0, do[u]] += 1
+            h[1, do[u + 1]] += 1
+            h[2, do[u + 2]] += 1
+            h[3, do[u + 3]] += 1
+        for u in range(W - W % 4, W):
+            h[0, do[u]] += 1
+    for k in range(256):
+        hist[k] = h[0, k] + h[1, k] + h[2, k] + h[3, k]

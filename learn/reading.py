@@ -90,8 +90,12 @@ def reconstruct_line(world: TwinWorld, plate: Plate, reading: LineReading, cfg: 
     g = plate.geometry
     line = plate.lines[reading.line]
     x0, x1 = line_extent_mm(line, g)
-    margin = 14.0
-    half = 2 * g.dot_pitch_mm + 2.0  # the line's three dot rows and a margin; neighbouring lines stay out
+    # the canvas holds every dot the cell reader may use, whole: the line's dots (x0, x1 include their
+    # radius) moved by up to the registration's search range along the line, and across it the rows kept
+    # below (±1.5 pitches + 0.6 mm)
+    keep = 1.5 * g.dot_pitch_mm + 0.6
+    margin = cfg.cells.search_mm + 0.5
+    half = keep + g.dot_radius_mm + 0.5
     bounds = (x0 - margin, line.y_mm - half, x1 + margin, line.y_mm + half)
     tiles = [(r.image, estimated_T_PS(world, r.T_BS_measured)) for r in reading.retained]
     fm = fuse(tiles, bounds, cfg.fusion)
@@ -100,7 +104,7 @@ def reconstruct_line(world: TwinWorld, plate: Plate, reading: LineReading, cfg: 
     dot1 = (first.x_mm - g.dot_pitch_mm / 2, first.y_mm - g.dot_pitch_mm)  # nominal: what the reader knows
     # keep only dots that belong to this line's rows (±1.5 dot pitches around its centre row)
     c = ref.centres_mm
-    c = c[np.abs(c[:, 1] - line.y_mm) < 1.5 * g.dot_pitch_mm + 0.6] if len(c) else c
+    c = c[np.abs(c[:, 1] - line.y_mm) < keep] if len(c) else c
     offset: list = []
     masks = read_cells(c, dot1, g, cfg.cells, offset_out=offset)
     dot1 = (dot1[0] + float(offset[0][0]), dot1[1] + float(offset[0][1]))  # the registered grid, for figures

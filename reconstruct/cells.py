@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from plates.geometry import BrailleGeometry
 from plates.layout import DOT_OFFSETS
@@ -38,33 +37,45 @@ def grid(first_cell_xy: tuple[float, float], n_cells: int, g: BrailleGeometry) -
     return base + DOT_OFFSETS[None] * g.dot_pitch_mm
 
 
-def register(centres: np.ndarray, nominal: np.ndarray, tol: float, search: float, step: float) -> np.ndarray:
-    """Offset (2,) mm of the nominal grid positions (M, 2) that best explains the detected centres (N, 2).
+def _nearest(values: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance to, and index of, the nearest entry of the sorted 1-D ``axis`` for every value."""
+    i = np.clip(np.searchsorted(axis, values), 1, len(axis) - 1) if len(axis) > 1 else np.zeros(values.shape, int)
+    if len(axis) > 1:
+        i = np.where(np.abs(values - axis[i - 1]) <= np.abs(values - axis[i]), i - 1, i)
+    return np.abs(values - axis[i]), i
 
-    A coarse grid search (4 × ``step``) over ±``search`` then a fine one around its best, scoring the
-    number of centres within ``tol`` of a grid position (ties: smaller total distance), then the mean
-    residual of the matched centres.
+
+def register(centres: np.ndarray, columns: np.ndarray, rows: np.ndarray, tol: float, search: float,
+             step: float) -> np.ndarray:
+    """Offset (2,) mm of the grid ``columns × rows`` (sorted x and y positions, mm) that best explains ``centres``.
+
+    A coarse grid search (5 × ``step``) over ±``search`` then a fine one around its best, scoring the
+    number of centres (N, 2) within ``tol`` of a grid position (ties: smaller total distance), then the
+    mean residual of the matched centres. The grid is a Cartesian product, so a point's nearest grid
+    position is its nearest column and its nearest row: every candidate offset is scored at once
+    with two sorted searches instead of a 2-D nearest-neighbour query.
     """
     if len(centres) == 0:
         return np.zeros(2)
-    tree = cKDTree(nominal.reshape(-1, 2))
 
-    def best_of(offsets: np.ndarray) -> np.ndarray:
-        # every candidate offset at once: (O, N) distances from one KD-tree query of O·N points
-        pts = (centres[None, :, :] - offsets[:, None, :]).reshape(-1, 2)
-        dist = tree.query(pts, k=1)[0].reshape(len(offsets), len(centres))
-        score = (dist < tol).sum(1) - 1e-3 * np.minimum(dist, tol).sum(1)
-        return offsets[int(np.argmax(score))]
+    def distances(offsets: np.ndarray) -> np.ndarray:  # (O, N) distance to the nearest grid position
+        dx = _nearest(centres[None, :, 0] - offsets[:, None, 0], columns)[0]
+        dy = _nearest(centres[None, :, 1] - offsets[:, None, 1], rows)[0]
+        return np.hypot(dx, dy)
 
     best_off = np.zeros(2)
     for span, st in ((search, 5 * step), (5 * step, step)):
         axis = np.arange(-span, span + 1e-9, st)
         cand = best_off + np.stack(np.meshgrid(axis, axis, indexing="ij"), -1).reshape(-1, 2)
-        best_off = best_of(cand)
-    dist, j = tree.query(centres - best_off, k=1)
-    near = dist < tol
+        dist = distances(cand)
+        score = (dist < tol).sum(1) - 1e-3 * np.minimum(dist, tol).sum(1)
+        best_off = cand[int(np.argmax(score))]
+    shifted = centres - best_off
+    (dx, i), (dy, j) = _nearest(shifted[:, 0], columns), _nearest(shifted[:, 1], rows)
+    near = np.hypot(dx, dy) < tol
     if near.any():
-        best_off = best_off + (centres[near] - best_off - tree.data[j[near]]).mean(0)
+        matched = np.column_stack([columns[i[near]], rows[j[near]]])
+        best_off = best_off + (shifted[near] - matched).mean(0)
     return best_off
 
 
@@ -83,7 +94,8 @@ def read_cells(centres: np.ndarray, first_cell_dot1: tuple[float, float], g: Bra
     span = int(np.ceil((centres[:, 0].max() - first_cell_dot1[0]) / g.cell_pitch_mm)) + 2
     n = int(np.clip(span, 1, cfg.max_cells))
     nominal = grid(first_cell_dot1, n, g)
-    off = register(centres, nominal, tol, cfg.search_mm, cfg.search_step_mm)
+    off = register(centres, np.unique(nominal[..., 0]), np.unique(nominal[..., 1]), tol, cfg.search_mm,
+                   cfg.search_step_mm)
     if offset_out is not None:
         offset_out.append(off)
     positions = nominal + off  # (n, 6, 2)

@@ -16,10 +16,13 @@ is the point ``(x0 + c·res, y0 + r·res)``. The poses are whatever the reader k
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from reconstruct._kernels import fuse_max
 
 
 @dataclass
@@ -33,10 +36,13 @@ class FusionConfig:
     resolution_mm: float = 0.035
     width_mm: float = 24.5
     height_mm: float = 15.0
+    threads: int = 2  # tiles computed concurrently (1: in the calling thread); the result does not depend on it
 
     def __post_init__(self) -> None:
         if not 0 < self.threshold < 255 or self.erode_px < 0 or self.sigma_px < 0 or not 0 <= self.cut < 1:
             raise ValueError(f"fusion: threshold 1..254, erode_px >= 0, sigma_px >= 0, 0 <= cut < 1; got {self}")
+        if not 1 <= self.threads <= 64:
+            raise ValueError(f"fusion.threads={self.threads}: allowed 1..64")
         if not 0.005 <= self.resolution_mm <= 1:
             raise ValueError(f"fusion.resolution_mm={self.resolution_mm}: allowed 0.005..1")
 
@@ -74,40 +80,78 @@ def tile_homography(T_PS: np.ndarray, image_shape: tuple[int, int], fm_origin: t
     return cv2.getPerspectiveTransform(src, dst)
 
 
+def _tile_response(image: np.ndarray, T_PS: np.ndarray, origin: tuple[float, float], canvas: tuple[int, int],
+                   cfg: FusionConfig) -> tuple[int, int, np.ndarray, np.ndarray] | None:
+    """One tile's smoothed response on its canvas footprint and its valid (eroded) region.
+
+    Returns ``(row, col, response, valid)`` (the footprint's corner on the canvas), or ``None`` if the
+    tile lies off the canvas.
+    """
+    h, w = canvas
+    res = cfg.resolution_mm
+    pad = int(np.ceil(3 * cfg.sigma_px)) + cfg.erode_px + 2
+    Hm = tile_homography(T_PS, image.shape, origin, res, cfg.width_mm, cfg.height_mm)
+    # work only on the tile's footprint on the canvas (its projected corners, padded for the blur)
+    corners = cv2.perspectiveTransform(np.float32([[[0, 0]], [[image.shape[1], 0]], [[image.shape[1],
+                                                  image.shape[0]]], [[0, image.shape[0]]]]), Hm)[:, 0]
+    c0, r0 = (int(np.floor(v)) - pad for v in corners.min(0))
+    c1, r1 = (int(np.ceil(v)) + pad for v in corners.max(0))
+    c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, w), min(r1, h)
+    if c1 <= c0 or r1 <= r0:
+        return None
+    shift = np.array([[1.0, 0.0, -c0], [0.0, 1.0, -r0], [0.0, 0.0, 1.0]]) @ Hm
+    size = (c1 - c0, r1 - r0)
+    binary = cv2.threshold(image, cfg.threshold, 255, cv2.THRESH_BINARY)[1]
+    # projecting a plane onto a plane along one direction is affine: the homography's last row is
+    # (0, 0, 1) up to rounding, and the affine warp costs less
+    if np.abs(shift[2] / shift[2, 2] - [0.0, 0.0, 1.0]).max() < 1e-9:
+        warped = cv2.warpAffine(binary, shift[:2] / shift[2, 2], size, flags=cv2.INTER_LINEAR, borderValue=0)
+    else:
+        warped = cv2.warpPerspective(binary, shift, size, flags=cv2.INTER_LINEAR, borderValue=0)
+    # the tile's valid region is the projected quadrilateral itself (a polygon fill, not a warp)
+    valid = np.zeros((size[1], size[0]), np.uint8)
+    quad = np.round((corners - np.array([c0, r0])) * 16).astype(np.int32)
+    cv2.fillConvexPoly(valid, quad, 1, lineType=cv2.LINE_8, shift=4)
+    if cfg.erode_px:
+        valid = cv2.erode(valid, np.ones((2 * cfg.erode_px + 1, 2 * cfg.erode_px + 1), np.uint8))
+    if cfg.sigma_px > 0:
+        # σ-Gaussian over ±4σ (what cv2.GaussianBlur picks for float images), applied to the 8-bit warp
+        # with the 1/255 scaling folded in: one pass from uint8 to float
+        gauss = cv2.getGaussianKernel(2 * int(np.ceil(4 * cfg.sigma_px)) + 1, cfg.sigma_px)
+        response = cv2.sepFilter2D(warped, cv2.CV_32F, gauss * (1 / 255), gauss)
+    else:
+        response = cv2.multiply(warped, 1 / 255, dtype=cv2.CV_32F)
+    return r0, c0, response, valid
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """A process-wide pool of ``threads`` workers for tiles (OpenCV releases the GIL), made on first use."""
+    if threads not in _POOLS:
+        _POOLS[threads] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="fusion")
+    return _POOLS[threads]
+
+
 def fuse(tiles: list[tuple[np.ndarray, np.ndarray]], bounds_mm: tuple[float, float, float, float],
          cfg: FusionConfig | None = None) -> FusedMap:
-    """Fuse ``(image (H, W) uint8, T_PS 4 × 4 mm)`` pairs over the P rectangle ``bounds_mm`` (x0, y0, x1, y1)."""
+    """Fuse ``(image (H, W) uint8, T_PS 4 × 4 mm)`` pairs over the P rectangle ``bounds_mm`` (x0, y0, x1, y1).
+
+    Tiles are computed concurrently (``cfg.threads``); the maximum makes the result independent of order.
+    """
     cfg = cfg or FusionConfig()
     x0, y0, x1, y1 = bounds_mm
     res = cfg.resolution_mm
     w, h = int(np.ceil((x1 - x0) / res)), int(np.ceil((y1 - y0) / res))
     M = np.zeros((h, w), np.float32)
-    kernel = np.ones((2 * cfg.erode_px + 1, 2 * cfg.erode_px + 1), np.uint8) if cfg.erode_px else None
-    pad = int(np.ceil(3 * cfg.sigma_px)) + cfg.erode_px + 2
-    for image, T_PS in tiles:
-        Hm = tile_homography(T_PS, image.shape, (x0, y0), res, cfg.width_mm, cfg.height_mm)
-        # work only on the tile's footprint on the canvas (its projected corners, padded for the blur)
-        corners = cv2.perspectiveTransform(np.float32([[[0, 0]], [[image.shape[1], 0]], [[image.shape[1],
-                                                      image.shape[0]]], [[0, image.shape[0]]]]), Hm)[:, 0]
-        c0, r0 = (int(np.floor(v)) - pad for v in corners.min(0))
-        c1, r1 = (int(np.ceil(v)) + pad for v in corners.max(0))
-        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, w), min(r1, h)
-        if c1 <= c0 or r1 <= r0:
-            continue
-        shift = np.array([[1.0, 0.0, -c0], [0.0, 1.0, -r0], [0.0, 0.0, 1.0]]) @ Hm
-        size = (c1 - c0, r1 - r0)
-        binary = (image > cfg.threshold).astype(np.uint8) * np.uint8(255)  # warped as 8 bits: 2× faster
-        warped = cv2.warpPerspective(binary, shift, size, flags=cv2.INTER_LINEAR, borderValue=0).astype(np.float32)
-        warped *= np.float32(1 / 255)
-        # the tile's valid region is the projected quadrilateral itself (a polygon fill, not a warp)
-        valid = np.zeros((size[1], size[0]), np.uint8)
-        quad = np.round((corners - np.array([c0, r0])) * 16).astype(np.int32)
-        cv2.fillConvexPoly(valid, quad, 1, lineType=cv2.LINE_8, shift=4)
-        if kernel is not None:
-            valid = cv2.erode(valid, kernel)
-        if cfg.sigma_px > 0:
-            warped = cv2.GaussianBlur(warped, (0, 0), cfg.sigma_px)
-        response = np.where((valid > 0) & (warped >= cfg.cut), warped, 0.0).astype(np.float32)
-        roi = M[r0:r1, c0:c1]
-        np.maximum(roi, response, out=roi)
+    args = [(image, T_PS, (x0, y0), (h, w), cfg) for image, T_PS in tiles]
+    if cfg.threads > 1 and len(tiles) > 1:
+        results = _pool(cfg.threads).map(lambda a: _tile_response(*a), args)
+    else:
+        results = (_tile_response(*a) for a in args)
+    for out in results:
+        if out is not None:  # keep what is ≥ cut inside the valid region; fuse by the maximum
+            r0, c0, response, valid = out
+            fuse_max(M[r0:r0 + response.shape[0], c0:c0 + response.shape[1]], response, valid, cfg.cut)
     return FusedMap(M=M, resolution_mm=res, origin_mm=(float(x0), float(y0)))

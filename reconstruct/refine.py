@@ -66,15 +66,30 @@ def _split(pts: np.ndarray, n: int) -> np.ndarray:
     return centres
 
 
+def _components(binary: np.ndarray) -> tuple:
+    """8-connected components with stats: 16-bit labels (2–3× faster on a line's map), 32-bit if they overflow."""
+    try:
+        return cv2.connectedComponentsWithStats(binary, connectivity=8, ltype=cv2.CV_16U)
+    except cv2.error:  # OpenCV refuses a 65,536th label instead of wrapping
+        return cv2.connectedComponentsWithStats(binary, connectivity=8, ltype=cv2.CV_32S)
+
+
 def refine(fm: FusedMap, dot_radius_mm: float, cfg: RefineConfig | None = None) -> Refined:
     """Refine a fused map into nominal dots."""
     cfg = cfg or RefineConfig()
     res = fm.resolution_mm
     r_px = dot_radius_mm / res
     A = np.pi * r_px * r_px
-    binary = (fm.M >= cfg.level).astype(np.uint8)
-    n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    binary = cv2.compare(fm.M, cfg.level, cv2.CMP_GE)  # 255 where M ≥ level
+    # label only the bounding box of what is set (a line's map is mostly empty margin)
+    rows, cols = np.flatnonzero(binary.any(axis=1)), np.flatnonzero(binary.any(axis=0))
     centres_px, removed, split = [], 0, 0
+    if len(rows):
+        y0, x0 = int(rows[0]), int(cols[0])
+        n, labels, stats, cents = _components(binary[y0 : int(rows[-1]) + 1, x0 : int(cols[-1]) + 1])
+        cents = cents + np.array([x0, y0])
+    else:
+        n = 0
     for i in range(1, n):
         a = stats[i, cv2.CC_STAT_AREA] / A
         if a < cfg.min_area_frac or a > cfg.max_area_frac:
@@ -84,13 +99,13 @@ def refine(fm: FusedMap, dot_radius_mm: float, cfg: RefineConfig | None = None) 
         if k >= 2:
             x, y, w, h = (int(stats[i, j]) for j in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
                                                       cv2.CC_STAT_HEIGHT))
-            rows, cols = np.nonzero(labels[y : y + h, x : x + w] == i)
-            pts = np.column_stack([cols + x, rows + y]).astype(float)
+            rr, cc = np.nonzero(labels[y : y + h, x : x + w] == i)
+            pts = np.column_stack([cc + x + x0, rr + y + y0]).astype(float)
             centres_px.extend(_split(pts, k))
             split += 1
         else:
             centres_px.append(cents[i])
-    M_r = np.zeros_like(binary)
+    M_r = np.zeros(binary.shape, np.uint8)
     for cx, cy in centres_px:
         cv2.circle(M_r, (round(cx * 16), round(cy * 16)), round(r_px * 16), 255, -1,
                    lineType=cv2.LINE_8, shift=4)

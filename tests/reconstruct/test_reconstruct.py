@@ -74,6 +74,43 @@ def test_fusion_constants_erode_and_cut():
     assert fm.M.min() == 0.0
 
 
+def paper_fusion(tiles, bounds, cfg: FusionConfig) -> np.ndarray:
+    """The paper's fusion written plainly: full-canvas perspective warps, float blur, cut, maximum."""
+    import cv2
+
+    from reconstruct.fusion import tile_homography
+
+    x0, y0, x1, y1 = bounds
+    w, h = int(np.ceil((x1 - x0) / cfg.resolution_mm)), int(np.ceil((y1 - y0) / cfg.resolution_mm))
+    M = np.zeros((h, w), np.float32)
+    for image, T in tiles:
+        H = tile_homography(T, image.shape, (x0, y0), cfg.resolution_mm, cfg.width_mm, cfg.height_mm)
+        binary = (image > cfg.threshold).astype(np.float32)
+        warped = cv2.warpPerspective(binary, H, (w, h), flags=cv2.INTER_LINEAR)
+        valid = cv2.warpPerspective(np.ones(image.shape, np.uint8), H, (w, h), flags=cv2.INTER_NEAREST)
+        k = 2 * cfg.erode_px + 1
+        valid = cv2.erode(valid, np.ones((k, k), np.uint8))
+        response = cv2.GaussianBlur(warped, (0, 0), cfg.sigma_px)
+        M = np.maximum(M, np.where((valid > 0) & (response >= cfg.cut), response, 0))
+    return M
+
+
+@pytest.mark.parametrize("threads", [1, 3])
+def test_fusion_equals_the_papers_steps_written_plainly(line_tiles, threads):
+    _, tiles = line_tiles
+    bounds = (-5.0, -4.0, 80.0, 12.0)
+    cfg = FusionConfig(threads=threads)
+    got = fuse(tiles[:6], bounds, cfg).M
+    want = paper_fusion(tiles[:6], bounds, cfg)
+    assert want.max() > 0.9
+    diff = np.abs(got - want)
+    # the 8-bit warp and the polygon-filled valid region differ from the float warp by rounding only
+    # (and by a pixel along the tile borders)
+    assert np.median(diff[want > 0]) < 2e-3 and (diff > 0.05).mean() < 2e-3
+    assert ((got >= 0.5) != (want >= 0.5)).mean() < 5e-4
+    assert ((got > 0) != (want > 0)).mean() < 1e-4  # the same support: same cut, erosion and blur width
+
+
 def test_refinement_removes_specks_and_splits_merged_dots(en01):
     plate, _ = en01
     r_px = plate.geometry.dot_radius_mm / 0.035
@@ -151,3 +188,14 @@ def test_llm_decoder_talks_to_an_openai_compatible_endpoint():
         server.server_close()
     with pytest.raises(RuntimeError, match="LLM decoder at http://127.0.0.1:9/v1"):
         LLMDecoder(LLMConfig(base_url="http://127.0.0.1:9/v1", timeout_s=1)).decode(masks, "en")
+
+
+def test_refine_counts_components_beyond_16_bit_labels():
+    """More than 65,535 specks: the 16-bit label fast path must fall back, not wrap or fail."""
+    from reconstruct.fusion import FusedMap
+    from reconstruct.refine import RefineConfig, refine
+
+    M = np.zeros((600, 600), np.float32)
+    M[::2, ::2] = 1.0  # 90,000 isolated one-pixel components
+    out = refine(FusedMap(M=M, resolution_mm=0.035, origin_mm=(0.0, 0.0)), 0.75, RefineConfig())
+    assert out.removed == 90_000 and len(out.centres_mm) == 0

@@ -28,6 +28,7 @@ class TrainConfig:
     device: str = "auto"
     threads: int = 0  # torch intra-op threads on the CPU (0: all cores)
     max_batches_per_epoch: int | None = None
+    flip_augment: bool = False  # mirror training images along x / y with their corrections (learn.data.flip_batch)
 
     def __post_init__(self) -> None:
         if len(self.input_size) != 2 or not all(16 <= v <= 2048 for v in self.input_size):

@@ -31,6 +31,26 @@ def preprocess(image: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
     return (mapped.astype(np.float32) / 255.0)[None]
 
 
+# Mirroring the image along x_S (its columns) mirrors the contact: Δx and the tilt about y (pitch) and
+# about z (yaw) change sign; mirroring along y_S (rows) flips Δy, roll and yaw. Depth and the defect
+# labels are symmetric. (u is the TCP pose in B, whose axes are ±S's; a sign flip of an axis commutes.)
+FLIP_NEGATES = {"hflip": ("x_mm", "pitch_deg", "yaw_deg"), "vflip": ("y_mm", "roll_deg", "yaw_deg")}
+
+
+def flip_batch(img: torch.Tensor, du: torch.Tensor, components: list[str], generator: torch.Generator
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mirror each sample of a batch along x and/or y with probability ½ each, with its correction."""
+    img, du = img.clone(), du.clone()
+    for kind, dim in (("hflip", -1), ("vflip", -2)):
+        pick = torch.rand(len(img), generator=generator) < 0.5
+        if not pick.any():
+            continue
+        img[pick] = img[pick].flip(dim)
+        sign = torch.tensor([-1.0 if c in FLIP_NEGATES[kind] else 1.0 for c in components], dtype=du.dtype)
+        du[pick] = du[pick] * sign
+    return img, du
+
+
 class TactileDataset(Dataset):
     """One split as ``(image (1,h,w), q* (), Δu* (K,))`` samples; images are preprocessed once, up front."""
 

@@ -25,7 +25,7 @@ from tqdm import tqdm
 from expert.dataset import POSE_NAMES, BrailleDataset
 from learn import checkpoint
 from learn.config import TrainAppConfig, TrainConfig
-from learn.data import GroupBalancedSampler, TactileDataset
+from learn.data import GroupBalancedSampler, TactileDataset, flip_batch
 from learn.loss import multi_head_loss
 from learn.metrics import table1, table1_markdown
 from learn.model import MultiHeadPolicy
@@ -121,6 +121,7 @@ def train(app: TrainAppConfig, out: Path) -> dict:
                                                               "python": platform.python_version()},
             "pretrained": model.pretrained, "dataset": str(app.dataset)}
     val = data.get("validation")
+    flips = torch.Generator().manual_seed(app.seed * 1000 + start)  # augmentation draws, reproducible per run
     for epoch in range(start, cfg.epochs):
         t0 = time.perf_counter()
         model.train()
@@ -131,7 +132,10 @@ def train(app: TrainAppConfig, out: Path) -> dict:
             batches = batches[: cfg.max_batches_per_epoch]
         bar = tqdm(batches, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not app.progress)
         for b, idx in enumerate(bar):
-            img, q, du = (t.to(device) for t in data["train"][idx])
+            img, q, du = data["train"][idx]
+            if cfg.flip_augment:
+                img, du = flip_batch(img, du, list(cfg.components), flips)
+            img, q, du = img.to(device), q.to(device), du.to(device)
             q_logit, pred = model(img)
             loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
             if not torch.isfinite(loss):

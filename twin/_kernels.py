@@ -210,3 +210,37 @@ def luminance(w, kx, ky, lx, ly, lz, gain, base, noise, oy, ox, raw, diff, hist)
             h[0, do[u]] += 1
     for k in range(256):
         hist[k] = h[0, k] + h[1, k] + h[2, k] + h[3, k]
+
+
+@njit(**_JIT)
+def spread_max(delta, small, out):  # pragma: no cover - compiled
+    """``out = max(δ, up₄(small))``: ``small`` upsampled 4× bilinearly as ``cv2.resize(INTER_LINEAR)`` does.
+
+    Output pixel u samples ``(u + ½)/4 − ½`` of ``small``, i.e. for u = 4j + k the weights
+    (⅜, ⅝), (⅛, ⅞) on columns (j − 1, j) for k = 0, 1 and (⅞, ⅛), (⅝, ⅜) on (j, j + 1) for
+    k = 2, 3 (rows likewise); coordinates are clamped at the borders.
+    """
+    H = out.shape[0]
+    h4, w4 = small.shape  # out is (4·h4, 4·w4)
+    tmp = np.empty(w4, np.float32)
+    a, b, c, d = np.float32(0.375), np.float32(0.625), np.float32(0.125), np.float32(0.875)
+    for v in range(H):
+        y = (v + 0.5) / 4 - 0.5
+        i0 = math.floor(y)
+        fy = np.float32(y - i0)
+        if i0 < 0:
+            i0, fy = 0, np.float32(0.0)
+        i1 = min(i0 + 1, h4 - 1)
+        s0, s1 = small[i0], small[i1]
+        for j in range(w4):
+            tmp[j] = s0[j] + (s1[j] - s0[j]) * fy
+        dr, o = delta[v], out[v]
+        for j in range(w4):
+            jm = j - 1 if j > 0 else 0
+            jp = j + 1 if j < w4 - 1 else w4 - 1
+            t, tm, tp = tmp[j], tmp[jm], tmp[jp]
+            u = 4 * j
+            o[u] = max(dr[u], a * tm + b * t)
+            o[u + 1] = max(dr[u + 1], c * tm + d * t)
+            o[u + 2] = max(dr[u + 2], d * t + c * tp)
+            o[u + 3] = max(dr[u + 3], b * t + a * tp)

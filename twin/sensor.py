@@ -239,20 +239,24 @@ class TactileSensor:
     SPREAD_FACTOR = 4  # the spreading is computed on a grid this many times coarser
 
     def _spread(self, delta: np.ndarray, coarse: np.ndarray | None = None) -> np.ndarray:
-        """``κ·G_σ ∗ δ``, blurred at quarter resolution (σ is tens of pixels; the result is smooth).
+        """``w = max(δ, κ·G_σ ∗ δ)``, the blur at quarter resolution (σ is tens of pixels; the result is smooth).
 
         ``coarse``: δ already averaged over the coarse grid's blocks (``INTER_AREA``), when the caller has it.
         """
         cfg = self.cfg
         if cfg.spread_mm <= 0 or cfg.spread_gain <= 0:
-            return np.zeros_like(delta)
+            return delta.copy()
         f = self.SPREAD_FACTOR
         small = coarse if coarse is not None and coarse.size else cv2.resize(
             delta, (cfg.width_px // f, cfg.height_px // f), interpolation=cv2.INTER_AREA)
         small = cv2.GaussianBlur(small, (0, 0), sigmaX=cfg.spread_mm / cfg.pixel_x_mm / f,
                                  sigmaY=cfg.spread_mm / cfg.pixel_y_mm / f, borderType=cv2.BORDER_REPLICATE)
-        return cv2.resize(cv2.multiply(small, float(cfg.spread_gain)), (cfg.width_px, cfg.height_px),
-                          interpolation=cv2.INTER_LINEAR)
+        small = cv2.multiply(small, float(cfg.spread_gain))
+        if coarse is not None and coarse.size and f == 4:  # one compiled pass for the upsampling and max(δ, ·)
+            w = np.empty_like(delta)
+            _kernels.spread_max(delta, small, w)
+            return w
+        return cv2.max(delta, cv2.resize(small, (cfg.width_px, cfg.height_px), interpolation=cv2.INTER_LINEAR))
 
     def _luminance(self, w: np.ndarray, noise: np.ndarray | None) -> np.ndarray:
         """Luminance of the raw camera image (float32 (H, W), unclipped) for a displacement ``w``."""
@@ -326,7 +330,7 @@ class TactileSensor:
         total = _kernels.penetration(heightmap.elevation_mm, heightmap.block_max,
                                      float(A[0, 0]), float(A[0, 1]), float(b[0]), float(A[1, 0]), float(A[1, 1]),
                                      float(b[1]), float(t[2]) - pu * cu - pv * cv_, pu, pv, delta, coarse)
-        w = cv2.max(delta, self._spread(delta, coarse))
+        w = self._spread(delta, coarse)
         # shear: tilt of the gel plane relative to the plate, as a gradient of depth (dimensionless);
         # tangential displacement s = ζ·w·tilt (mm): deeper points move further; w(x − s) ≈ w − s·∇w
         tilt = (float(R[2, 0]), float(R[2, 1]))

@@ -13,7 +13,7 @@ collect:
     locations_per_line: 3
 train:
   record: false
-  train: {profile: quick, input_size: [112, 64], epochs: 1, batch_size: 4, pretrained: null}
+  train: {profile: quick, input_size: [112, 64], epochs: 1, batch_size: 4, pretrained: null, flip_augment: true}
 read:
   plates: [en06]
   lines: [0]

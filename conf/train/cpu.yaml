@@ -5,3 +5,4 @@ epochs: 6
 batch_size: 16
 lr: 1.0e-4
 weight_decay: 1.0e-4
+flip_augment: true   # random init on ~1,000 groups overfits: mirrored images with mirrored corrections (learn.data)

@@ -5,4 +5,5 @@ epochs: 50
 batch_size: 16
 lr: 1.0e-4
 weight_decay: 1.0e-4
+flip_augment: false
 device: auto

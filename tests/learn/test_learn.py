@@ -145,3 +145,69 @@ def test_checkpoint_round_trip_and_errors(tmp_path, tiny):
     torch.save({"weights": 1}, tmp_path / "foreign.pt")
     with pytest.raises(checkpoint.CheckpointError, match="not a"):
         checkpoint.load(tmp_path / "foreign.pt")
+
+
+@pytest.mark.parametrize("kind", ["hflip", "vflip"])
+def test_mirror_augmentation_matches_the_mirrored_contact(en01, kind):
+    """A mirrored image is the image of the mirrored contact, whose Δu* is the flip's components negated.
+
+    Δu* in B's Euler coordinates, as the dataset stores it.
+    """
+    from learn.data import FLIP_NEGATES
+    from plates.heightmap import HeightMap
+    from twin.contact import ContactConfig, ideal_T_PS, perturbed_pose
+    from twin.kinematics import matrix_to_pose, pose_delta, pose_to_matrix
+    from twin.sensor import TactileSensor
+
+    plate, _ = en01
+    T_BP = np.eye(4)
+    T_BP[:3, :3] = np.diag([1.0, -1.0, -1.0])  # the plate on the table, as TwinWorld places it
+    T_BP[:3, 3] = [300.0, 20.0, 5.0]
+    T_PS0 = ideal_T_PS(plate, 1, 2, ContactConfig())
+    T_PS0[:2, 3] = 0.0  # the window centred on the synthetic dot below
+    u_star = matrix_to_pose(T_BP @ T_PS0)
+    delta = np.array([0.3, -0.2, 0.04, 0.5, -0.7])  # x, y, depth, roll, pitch
+    mirror = np.array({"hflip": [-1, 1, 1, 1, -1], "vflip": [1, -1, 1, -1, 1]}[kind], float)
+    sign = np.array([-1.0 if c in FLIP_NEGATES[kind] else 1.0 for c in
+                     ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg"]])
+    du = pose_delta(perturbed_pose(u_star, T_BP, delta), u_star)
+    du_m = pose_delta(perturbed_pose(u_star, T_BP, delta * mirror), u_star)
+    np.testing.assert_allclose(du_m, du * sign, atol=2e-3)
+    # and the images of the two contacts are mirrors of each other (one dot under the window centre)
+    res = 0.035
+    yy, xx = np.mgrid[-200:201, -200:201] * res
+    rho2 = xx * xx + yy * yy
+    elev = np.where(rho2 < 0.75**2, np.sqrt(np.maximum(1.0 - rho2, 0)) - 0.5, 0.0)
+    hm = HeightMap(np.maximum(elev, 0).astype(np.float32), res, (-7.0, -7.0))
+    sensor = TactileSensor()
+
+    def depth(d):
+        T_PS = np.linalg.inv(T_BP) @ pose_to_matrix(perturbed_pose(u_star, T_BP, d))
+        return sensor.render(hm, T_PS, np.random.default_rng(0)).depth_mm
+
+    a, b = depth(delta), depth(delta * mirror)
+    assert a.max() > 0.05
+    flipped = a[:, ::-1] if kind == "hflip" else a[::-1, :]
+    np.testing.assert_allclose(b, flipped, atol=0.02 * a.max())
+
+
+def test_flip_batch_negates_the_flipped_components_reproducibly():
+    from learn.data import FLIP_NEGATES, flip_batch
+
+    img = torch.arange(64 * 3 * 4, dtype=torch.float32).reshape(64, 1, 3, 4)
+    du = torch.randn(64, 5, generator=torch.Generator().manual_seed(1))
+    out_img, out_du = flip_batch(img, du, COMPONENTS, torch.Generator().manual_seed(0))
+    again = flip_batch(img, du, COMPONENTS, torch.Generator().manual_seed(0))
+    assert torch.equal(out_img, again[0]) and torch.equal(out_du, again[1])
+    seen = set()
+    for i in range(64):
+        for h in (False, True):
+            for v in (False, True):
+                x = img[i].flip(-1) if h else img[i]
+                x = x.flip(-2) if v else x
+                if torch.equal(out_img[i], x):
+                    flips = [k for k, on in (("hflip", h), ("vflip", v)) if on]
+        sign = torch.tensor([(-1.0) ** sum(c in FLIP_NEGATES[k] for k in flips) for c in COMPONENTS])
+        torch.testing.assert_close(out_du[i], du[i] * sign)
+        seen.add(tuple(flips))
+    assert len(seen) == 4  # all four combinations occur (seeded)

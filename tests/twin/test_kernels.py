@@ -21,7 +21,7 @@ def reference_frame(sensor: TactileSensor, hm, T_PS: np.ndarray, noise_window):
     cols = (p[0] - hm.origin_mm[0]) / hm.resolution_mm
     elev = ndimage.map_coordinates(hm.elevation_mm.astype(np.float64), [rows, cols], order=1, mode="grid-constant")
     delta = np.maximum(p[2] + elev, 0.0).astype(np.float32)
-    w = cv2.max(delta, sensor._spread(delta))
+    w = sensor._spread(delta)  # without the coarse grid: the OpenCV area-resize / resize / max path
     tx, ty = T_PS[2, 0], T_PS[2, 1]
     gx = cv2.Sobel(w, cv2.CV_32F, 1, 0, ksize=3, scale=1.0 / (8 * cfg.pixel_x_mm))
     gy = cv2.Sobel(w, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / (8 * cfg.pixel_y_mm))

@@ -109,6 +109,11 @@ def train(app: TrainAppConfig, out: Path) -> dict:
         torch.set_rng_state(ck["rng"]["torch"])
         start, best, history = ck["epoch"] + 1, ck["best_val_loss"], list(ck.get("history", []))
         log.info("resumed from %s at epoch %d", app.resume, start)
+        # the best checkpoint so far lives beside the resumed one; carry it over so that a run whose
+        # remaining epochs do not improve still ends with its best weights
+        best_so_far = Path(app.resume).with_name("policy.pt")
+        if best_so_far.is_file() and best_so_far.resolve() != (out / "policy.pt").resolve():
+            checkpoint.save(out / "policy.pt", checkpoint.load(best_so_far))
     sampler = GroupBalancedSampler(data["train"].quality.numpy(), data["train"].groups, cfg.batch_size, app.seed)
     recorder = None
     if app.record:

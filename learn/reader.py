@@ -3,9 +3,13 @@
 Per line: K trajectory locations at a fixed step on the *nominal* plate. At each location up to
 ``t_max`` attempts: press, evaluate the image with the policy, accept when ``q̂ ≥ τq``; otherwise apply
 the strategy's correction, bounded to the safety range, and press again. If nothing is accepted the
-attempt with the highest q̂ is retained and the location is marked unsuccessful. The accepted
-contact offsets (the commanded pose relative to the location's nominal ideal pose) are inherited by
-the next location. Each location's first press also carries the operator/robot pose perturbation.
+attempt with the highest q̂ is retained and the location is marked unsuccessful. Each location's
+command also carries that location's press perturbation (a disturbance drawn per location, not a
+choice of the reader). What the next location inherits is the reader's own part of the accepted
+contact: the corrections applied so far (the accepted pose minus this location's first command, added
+to what was inherited) — the systematic error they compensate carries over along the line, this
+location's disturbance does not. So ``single`` and ``retry`` never change their commands: ``single``'s
+presses do not depend on the policy at all, ``retry``'s only through when it stops.
 
 Strategies: ``single`` (one press), ``retry`` (re-press the same pose), ``position`` (apply only the
 position part of Δû), ``full`` (position and orientation), ``oracle`` (the true correction from the
@@ -106,12 +110,13 @@ def read_line(world: TwinWorld, plate: Plate, line: int, strategy: str, policy: 
     if strategy != "oracle" and policy is None:
         raise ValueError(f"strategy={strategy!r} needs a policy checkpoint")
     out = LineReading(plate.plate_id, line)
-    offset = np.zeros(6)  # inherited: accepted pose minus its location's nominal ideal pose
+    offset = np.zeros(6)  # inherited: the corrections of the accepted contacts so far (B's pose coordinates)
     for k in range(len(nominal_trajectory(plate, line, contact))):
         ideal_P = ideal_T_PS(plate, line, k, contact)
         u_nominal = matrix_to_pose(world.T_BP_nominal @ ideal_P)
         u_true_ideal = matrix_to_pose(world.T_BP_actual @ ideal_P)
         u = perturbed_pose(u_nominal + offset, world.T_BP_nominal, sample_press_perturbation(world.perturbation, rng))
+        u_first = u.copy()
         tries: list[tuple[float, PressResult, np.ndarray]] = []
         accepted = False
         t_max = 1 if strategy == "single" else cfg.t_max
@@ -140,7 +145,7 @@ def read_line(world: TwinWorld, plate: Plate, line: int, strategy: str, policy: 
         best = max(range(len(tries)), key=lambda i: tries[i][0]) if not accepted else len(tries) - 1
         q_hat, res, u_kept = tries[best]
         if accepted:
-            offset = pose_delta(u_nominal, u_kept)
+            offset = offset + pose_delta(u_first, u_kept)
             offset[5] = 0.0
         insp = inspector.inspect(res.frame.image, plate, res.T_PS_true, line, ideal_P)
         out.retained.append(Retained(line, k, res.frame.image, res.T_BS_measured, res.T_PS_true, q_hat, accepted,

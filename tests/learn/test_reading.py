@@ -9,7 +9,7 @@ from learn.reader import ReadConfig, read_line
 from learn.reading import ReadAppConfig, reconstruct_line, strategy_metrics
 from twin.contact import ContactConfig
 from twin.inspector import Inspector
-from twin.perturbation import PerturbationConfig, PlacementErrorConfig
+from twin.perturbation import PerturbationConfig, PlacementErrorConfig, PressPerturbationConfig
 from twin.world import TwinWorld
 
 
@@ -40,6 +40,30 @@ class _FakePolicy:
 
     def __call__(self, image):
         return 1.0, np.zeros(6)
+
+
+class _RejectingPolicy:
+    """Never accepts, never corrects."""
+
+    def __call__(self, image):
+        return 0.0, np.zeros(6)
+
+
+def test_single_press_does_not_depend_on_the_policy_and_disturbances_are_not_inherited(en01):
+    """What the next location inherits is the reader's corrections, not a location's own disturbance."""
+    plate, hm = en01
+    pert = PerturbationConfig(press=PressPerturbationConfig(depth_mm=0.05, roll_deg=0.2, pitch_deg=0.2, x_mm=0.3,
+                                                            y_mm=0.3))  # the paper profile's disturbances
+    images = {}
+    for name, policy in (("accepting", _FakePolicy()), ("rejecting", _RejectingPolicy())):
+        with TwinWorld(perturbation=pert, rng=np.random.default_rng(0)) as w:
+            w.place_plate(plate, hm)
+            reading = read_line(w, plate, 1, "single", policy, Inspector(), ContactConfig(), ReadConfig(),
+                                np.random.default_rng(5))
+        images[name] = [r.image for r in reading.retained]
+        assert all(r.accepted == (name == "accepting") for r in reading.retained)
+    assert len(images["accepting"]) >= 9
+    assert all(np.array_equal(a, b) for a, b in zip(images["accepting"], images["rejecting"], strict=True))
 
 
 def test_read_config_validation():

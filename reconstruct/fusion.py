@@ -16,6 +16,7 @@ is the point ``(x0 + c·res, y0 + r·res)``. The poses are whatever the reader k
 
 from __future__ import annotations
 
+import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -124,14 +125,18 @@ def _tile_response(image: np.ndarray, T_PS: np.ndarray, origin: tuple[float, flo
     return r0, c0, response, valid
 
 
-_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}
 
 
 def _pool(threads: int) -> ThreadPoolExecutor:
-    """A process-wide pool of ``threads`` workers for tiles (OpenCV releases the GIL), made on first use."""
-    if threads not in _POOLS:
-        _POOLS[threads] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="fusion")
-    return _POOLS[threads]
+    """A pool of ``threads`` workers for tiles (OpenCV releases the GIL), made on first use in each process.
+
+    Keyed by process id too: a forked child inherits the parent's pool object but not its threads.
+    """
+    key = (os.getpid(), threads)
+    if key not in _POOLS:
+        _POOLS[key] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="fusion")
+    return _POOLS[key]
 
 
 def fuse(tiles: list[tuple[np.ndarray, np.ndarray]], bounds_mm: tuple[float, float, float, float],

@@ -199,3 +199,26 @@ def test_refine_counts_components_beyond_16_bit_labels():
     M[::2, ::2] = 1.0  # 90,000 isolated one-pixel components
     out = refine(FusedMap(M=M, resolution_mm=0.035, origin_mm=(0.0, 0.0)), 0.75, RefineConfig())
     assert out.removed == 90_000 and len(out.centres_mm) == 0
+
+
+def _fuse_in_child(tiles, bounds, queue):
+    queue.put(float(fuse(tiles, bounds, FusionConfig(threads=2)).M.sum()))
+
+
+def test_fusion_threads_work_in_a_forked_child(line_tiles):
+    """A child forked after the parent used the tile pool gets a pool of its own (no hang)."""
+    import multiprocessing as mp
+
+    _, tiles = line_tiles
+    bounds = (-5.0, -4.0, 40.0, 12.0)
+    want = float(fuse(tiles[:3], bounds, FusionConfig(threads=2)).M.sum())  # the parent's pool exists now
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_fuse_in_child, args=(tiles[:3], bounds, queue))
+    child.start()
+    child.join(timeout=60)
+    alive = child.is_alive()
+    if alive:
+        child.kill()
+    assert not alive and child.exitcode == 0
+    assert queue.get(timeout=5) == pytest.approx(want, rel=1e-6)

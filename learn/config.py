@@ -29,6 +29,7 @@ class TrainConfig:
     threads: int = 0  # torch intra-op threads on the CPU (0: all cores)
     max_batches_per_epoch: int | None = None
     flip_augment: bool = False  # mirror training images along x / y with their corrections (learn.data.flip_batch)
+    schedule: str = "constant"  # learning rate: constant (the paper) or cosine (to 0 over the epochs)
 
     def __post_init__(self) -> None:
         if len(self.input_size) != 2 or not all(16 <= v <= 2048 for v in self.input_size):
@@ -43,6 +44,8 @@ class TrainConfig:
         for name in ("lr", "weight_decay", "beta"):
             if not 0 < getattr(self, name) < 10:
                 raise ValueError(f"train.{name}={getattr(self, name)}: allowed 0 < value < 10")
+        if self.schedule not in ("constant", "cosine"):
+            raise ValueError(f"train.schedule={self.schedule!r}: allowed constant, cosine")
         if not 0 < self.tau_q < 1:
             raise ValueError(f"train.tau_q={self.tau_q}: allowed 0 < value < 1")
         if self.device not in ("auto", "cpu", "cuda") and not self.device.startswith("cuda:"):

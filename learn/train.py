@@ -137,6 +137,9 @@ def train(app: TrainAppConfig, out: Path) -> dict:
             batches = batches[: cfg.max_batches_per_epoch]
         bar = tqdm(batches, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not app.progress)
         for b, idx in enumerate(bar):
+            if cfg.schedule == "cosine":  # from lr to 0 over the whole schedule, per batch (resume-safe)
+                for group in opt.param_groups:
+                    group["lr"] = cfg.lr * 0.5 * (1 + math.cos(math.pi * (epoch + b / len(batches)) / cfg.epochs))
             img, q, du = data["train"][idx]
             if cfg.flip_augment:
                 img, du = flip_batch(img, du, list(cfg.components), flips)

@@ -13,7 +13,8 @@ collect:
     locations_per_line: 3
 train:
   record: false
-  train: {profile: quick, input_size: [112, 64], epochs: 1, batch_size: 4, pretrained: null, flip_augment: true}
+  train: {profile: quick, input_size: [112, 64], epochs: 1, batch_size: 4, pretrained: null, flip_augment: true,
+          schedule: cosine}
 read:
   plates: [en06]
   lines: [0]

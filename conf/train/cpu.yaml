@@ -3,6 +3,7 @@ profile: cpu
 input_size: [224, 128]
 epochs: 6
 batch_size: 16
-lr: 1.0e-4
+lr: 2.0e-4             # peak of the cosine schedule (random init; the paper fine-tunes at 1e-4)
+schedule: cosine
 weight_decay: 1.0e-4
 flip_augment: true   # random init on ~1,000 groups overfits: mirrored images with mirrored corrections (learn.data)

@@ -21,6 +21,9 @@ def test_profiles_and_validation():
         train_config("train.components=[x_mm,spin]")
     with pytest.raises(ValueError, match="train.input_size"):
         train_config("train.input_size=[8,8]")
+    with pytest.raises(ValueError, match="train.schedule='step'"):
+        train_config("train.schedule=step")
+    assert train_config().train.flip_augment and not paper.flip_augment  # CPU profile mirrors, the paper's not
 
 
 @pytest.fixture(scope="module")
@@ -75,3 +78,24 @@ def test_nan_loss_stops_with_the_batch_named(quick_dataset, tmp_path, monkeypatc
                        "progress=false", "record=false", "train.pretrained=null")
     with pytest.raises(FloatingPointError, match=r"epoch 1, batch 0 \(frames"):
         train(cfg, tmp_path)
+
+
+def test_cosine_schedule_decays_the_learning_rate_per_batch(quick_dataset, tmp_path):
+    import math
+
+    root, _ = quick_dataset
+    cfg = train_config(f"dataset={root / 'dataset'}", "train.epochs=2", "train.input_size=[112,64]",
+                       "train.batch_size=4", "progress=false", "train.pretrained=null", "record=false",
+                       "train.schedule=cosine", "train.lr=1e-3")
+    train(cfg, tmp_path)
+    from learn import checkpoint
+
+    ck = checkpoint.load(tmp_path / "last.pt")
+    lr = ck["optimizer"]["param_groups"][0]["lr"]
+    from learn.data import GroupBalancedSampler, TactileDataset
+
+    ds = TactileDataset.from_path(str(root / "dataset"), "train", ["x_mm"], (16, 16))
+    n = len(GroupBalancedSampler(ds.quality.numpy(), ds.groups, 4))  # batches per epoch
+    # the last batch of the last epoch: lr·½(1 + cos(π·(1 + (n − 1)/n)/2))
+    assert lr == pytest.approx(1e-3 * 0.5 * (1 + math.cos(math.pi * (1 + (n - 1) / n) / 2)), rel=1e-9)
+    assert lr < 1e-3 * 0.2

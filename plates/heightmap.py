@@ -19,6 +19,16 @@ from plates.geometry import BrailleGeometry
 from plates.layout import Plate
 
 SENSOR_RESOLUTION_MM = 0.035
+BLOCK_PX = 8
+
+
+def block_max(elev: np.ndarray, block: int = BLOCK_PX) -> np.ndarray:
+    """Maximum of ``elev`` over ``block × block`` blocks (the last row/column of blocks may be partial)."""
+    hh, hw = elev.shape
+    nh, nw = -(-hh // block), -(-hw // block)
+    padded = np.zeros((nh * block, nw * block), np.float32)
+    padded[:hh, :hw] = elev
+    return np.ascontiguousarray(padded.reshape(nh, block, nw, block).max(axis=(1, 3)))
 
 
 @dataclass(frozen=True)
@@ -37,9 +47,7 @@ class HeightMap:
 
     @functools.cached_property
     def block_max(self) -> np.ndarray:
-        """Maximum elevation over 8 × 8-pixel blocks (lets renderers skip flat regions), computed once."""
-        from twin._kernels import block_max
-
+        """Maximum elevation over ``BLOCK_PX``-square blocks (lets renderers skip flat regions), computed once."""
         return block_max(self.elevation_mm)
 
     @property

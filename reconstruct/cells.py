@@ -39,9 +39,9 @@ def grid(first_cell_xy: tuple[float, float], n_cells: int, g: BrailleGeometry) -
 
 def _nearest(values: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance to, and index of, the nearest entry of the sorted 1-D ``axis`` for every value."""
-    i = np.clip(np.searchsorted(axis, values), 1, len(axis) - 1) if len(axis) > 1 else np.zeros(values.shape, int)
-    if len(axis) > 1:
-        i = np.where(np.abs(values - axis[i - 1]) <= np.abs(values - axis[i]), i - 1, i)
+    hi = np.clip(np.searchsorted(axis, values), 0, len(axis) - 1)
+    lo = np.maximum(hi - 1, 0)
+    i = np.where(np.abs(values - axis[lo]) <= np.abs(values - axis[hi]), lo, hi)
     return np.abs(values - axis[i]), i
 
 

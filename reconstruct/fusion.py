@@ -16,6 +16,7 @@ is the point ``(x0 + c·res, y0 + r·res)``. The poses are whatever the reader k
 
 from __future__ import annotations
 
+import functools
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -81,6 +82,12 @@ def tile_homography(T_PS: np.ndarray, image_shape: tuple[int, int], fm_origin: t
     return cv2.getPerspectiveTransform(src, dst)
 
 
+@functools.lru_cache(maxsize=8)
+def _gaussian(sigma_px: float) -> np.ndarray:
+    """The 1-D σ-Gaussian over ±4σ (what cv2.GaussianBlur picks for float images), made once per σ."""
+    return cv2.getGaussianKernel(2 * int(np.ceil(4 * sigma_px)) + 1, sigma_px)
+
+
 def _tile_response(image: np.ndarray, T_PS: np.ndarray, origin: tuple[float, float], canvas: tuple[int, int],
                    cfg: FusionConfig) -> tuple[int, int, np.ndarray, np.ndarray] | None:
     """One tile's smoothed response on its canvas footprint and its valid (eroded) region.
@@ -118,7 +125,7 @@ def _tile_response(image: np.ndarray, T_PS: np.ndarray, origin: tuple[float, flo
     if cfg.sigma_px > 0:
         # σ-Gaussian over ±4σ (what cv2.GaussianBlur picks for float images), applied to the 8-bit warp
         # with the 1/255 scaling folded in: one pass from uint8 to float
-        gauss = cv2.getGaussianKernel(2 * int(np.ceil(4 * cfg.sigma_px)) + 1, cfg.sigma_px)
+        gauss = _gaussian(cfg.sigma_px)
         response = cv2.sepFilter2D(warped, cv2.CV_32F, gauss * (1 / 255), gauss)
     else:
         response = cv2.multiply(warped, 1 / 255, dtype=cv2.CV_32F)

@@ -19,18 +19,11 @@ import math
 import numpy as np
 from numba import njit
 
+from plates.heightmap import BLOCK_PX as BLOCK
+from plates.heightmap import block_max  # noqa: F401  (the block maxima penetration() expects)
+
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy", "boundscheck": False}
 TILE = 8
-BLOCK = 8
-
-
-def block_max(elev: np.ndarray, block: int = BLOCK) -> np.ndarray:
-    """Maximum of ``elev`` over ``block × block`` blocks (the last row/column of blocks may be partial)."""
-    hh, hw = elev.shape
-    nh, nw = -(-hh // block), -(-hw // block)
-    padded = np.zeros((nh * block, nw * block), np.float32)
-    padded[:hh, :hw] = elev
-    return np.ascontiguousarray(padded.reshape(nh, block, nw, block).max(axis=(1, 3)))
 
 
 @njit(**_JIT)

@@ -63,6 +63,13 @@ def test_fusion_projects_with_the_pose_a_shifted_pose_shifts_the_map(line_tiles)
     assert cols_b.min() - cols_a.min() == pytest.approx(100, abs=1)
 
 
+def test_fusion_config_names_bad_values():
+    with pytest.raises(ValueError, match=r"fusion.threads=0: allowed 1..64"):
+        FusionConfig(threads=0)
+    with pytest.raises(ValueError, match=r"fusion.resolution_mm=2.0: allowed 0.005..1"):
+        FusionConfig(resolution_mm=2.0)
+
+
 def test_fusion_constants_erode_and_cut():
     img = np.full((400, 700), 255, np.uint8)
     T = np.eye(4)

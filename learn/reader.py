@@ -3,12 +3,18 @@
 Per line: K trajectory locations at a fixed step on the *nominal* plate. At each location up to
 ``t_max`` attempts: press, evaluate the image with the policy, accept when ``q̂ ≥ τq``; otherwise apply
 the strategy's correction, bounded to the safety range, and press again. If nothing is accepted the
-attempt with the highest q̂ is retained and the location is marked unsuccessful. Each location's
-command also carries that location's press perturbation (a disturbance drawn per location, not a
-choice of the reader). What the next location inherits is the reader's own part of the accepted
-contact: the corrections applied so far (the accepted pose minus this location's first command, added
-to what was inherited) — the systematic error they compensate carries over along the line, this
-location's disturbance does not. So ``single`` and ``retry`` never change their commands: ``single``'s
+attempt with the highest q̂ is retained and the location is marked unsuccessful.
+
+Each location's command also carries that location's press disturbance (not a choice of the reader):
+the line's K disturbances are drawn up front from their own stream
+(:func:`twin.perturbation.sample_line_disturbances`, correlated along the line when
+``press.correlation_length_mm > 0``), so every strategy meets the same disturbances at the same
+locations, whatever number of presses it makes. What the next location inherits is the reader's own
+part of the accepted contact: the corrections applied so far (the accepted pose minus this location's
+first command, added to what was inherited). The disturbance itself is not passed on, but a correction
+that compensated it is: that helps the next location as far as neighbouring disturbances are alike
+(the plate's placement error; a correlation length), and misleads it where they are independent.
+So ``single`` and ``retry`` never change their commands: ``single``'s
 presses do not depend on the policy at all, ``retry``'s only through when it stops.
 
 Strategies: ``single`` (one press), ``retry`` (re-press the same pose), ``position`` (apply only the
@@ -29,7 +35,7 @@ from plates.layout import Plate
 from twin.contact import ContactConfig, ideal_T_PS, nominal_trajectory, perturbed_pose
 from twin.inspector import Inspection, Inspector
 from twin.kinematics import invert, matrix_to_pose, pose_delta
-from twin.perturbation import sample_press_perturbation
+from twin.perturbation import sample_line_disturbances
 from twin.world import IKError, PressResult, TwinWorld, UnsafeContactError
 
 STRATEGIES = ("single", "retry", "position", "full", "oracle")
@@ -104,18 +110,23 @@ def _bounded(step: np.ndarray, cfg: ReadConfig) -> np.ndarray:
 def read_line(world: TwinWorld, plate: Plate, line: int, strategy: str, policy: Policy | None,
               inspector: Inspector, contact: ContactConfig, cfg: ReadConfig,
               rng: np.random.Generator) -> LineReading:
-    """Scan one line with a strategy; returns the retained set."""
+    """Scan one line with a strategy; returns the retained set.
+
+    ``rng`` draws the line's press disturbances only (the robot's own noise uses ``world.rng``).
+    """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy={strategy!r}: allowed {list(STRATEGIES)}")
     if strategy != "oracle" and policy is None:
         raise ValueError(f"strategy={strategy!r} needs a policy checkpoint")
     out = LineReading(plate.plate_id, line)
     offset = np.zeros(6)  # inherited: the corrections of the accepted contacts so far (B's pose coordinates)
-    for k in range(len(nominal_trajectory(plate, line, contact))):
+    xs = nominal_trajectory(plate, line, contact)
+    disturbances = sample_line_disturbances(world.perturbation, rng, xs)
+    for k in range(len(xs)):
         ideal_P = ideal_T_PS(plate, line, k, contact)
         u_nominal = matrix_to_pose(world.T_BP_nominal @ ideal_P)
         u_true_ideal = matrix_to_pose(world.T_BP_actual @ ideal_P)
-        u = perturbed_pose(u_nominal + offset, world.T_BP_nominal, sample_press_perturbation(world.perturbation, rng))
+        u = perturbed_pose(u_nominal + offset, world.T_BP_nominal, disturbances[k])
         u_first = u.copy()
         tries: list[tuple[float, PressResult, np.ndarray]] = []
         accepted = False

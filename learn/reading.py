@@ -256,10 +256,12 @@ def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
                     placed = pid
                 if j >= len(plate.lines):
                     raise ValueError(f"lines: plate {pid} has no line {j}")
-                rng = np.random.default_rng([cfg.seed, list(corpus()).index(pid), j, 11])
-                world.rng = rng
+                idx = list(corpus()).index(pid)
+                world.rng = np.random.default_rng([cfg.seed, idx, j, 11])  # the robot's noise
                 world.reset_robot()
-                reading = read_line(world, plate, j, strategy, policy, inspector, tc.contact, cfg.read, rng)
+                disturbance_rng = np.random.default_rng([cfg.seed, idx, j, 13])  # the same for every strategy
+                reading = read_line(world, plate, j, strategy, policy, inspector, tc.contact, cfg.read,
+                                    disturbance_rng)
                 lr = reconstruct_line(world, plate, reading, cfg)
                 if llm is not None:
                     lr.llm_text = llm.decode(lr.read, plate.language)

@@ -12,6 +12,14 @@ Every value is a standard deviation (``distribution: normal``, truncated at 3σ)
 * **Press** (sampled per commanded press by whoever commands it, e.g. the expert's first attempt at
   a location): ``[x_mm, y_mm, depth_mm, roll_deg, pitch_deg]`` added to the commanded pose in the
   plate-aligned tool frame (depth positive = deeper).
+* **Along a line** (the closed-loop reader): the press disturbance of each trajectory location stands
+  for what a nominal command meets there on a real plate — local height and slope of a printed plate
+  that is only approximately planar, fixture and mount compliance — so neighbouring locations are
+  alike. ``press.correlation_length_mm`` = L makes it a stationary Gauss–Markov process along the
+  line: the standard-normal driver ``z`` follows ``z_k = ρ z_{k-1} + √(1−ρ²) ξ_k`` with
+  ``ρ = exp(−Δs / L)`` for locations Δs apart, and each ``z`` is mapped to the configured marginal
+  (normal truncated at 3σ, or uniform), so every location sees exactly the distribution an independent
+  draw would give; only the dependence between locations changes. ``L = 0``: independent locations.
 * **Robot**: ``repeatability_mm`` (±, read as 3σ) moves the achieved TCP position away from the
   commanded one on every press; ``encoder_noise_rad`` (σ per joint) corrupts the measured joint
   angles from which the measured pose ``T_BS`` is computed.
@@ -60,6 +68,7 @@ class PressPerturbationConfig:
     pitch_deg: float = 0.0
     x_mm: float = 0.0
     y_mm: float = 0.0
+    correlation_length_mm: float = 0.0  # along a line (reader); 0 = independent locations; not scaled
 
     def __post_init__(self) -> None:
         _check_nonneg(self, "perturbation.press")
@@ -97,6 +106,15 @@ class PerturbationConfig:
             raise ValueError(f"perturbation.distribution={self.distribution!r}: allowed {list(DISTRIBUTIONS)}")
         if not 0 <= self.scale <= 10:
             raise ValueError(f"perturbation.scale={self.scale}: allowed 0..10")
+
+
+def _marginal(z: np.ndarray, scale: np.ndarray, distribution: str) -> np.ndarray:
+    """Standard-normal drivers → the configured marginal (the same law as :func:`_draw`)."""
+    if distribution == "uniform":
+        from scipy.special import ndtr
+
+        return (2.0 * ndtr(z) - 1.0) * scale
+    return np.clip(z, -3.0, 3.0) * scale
 
 
 def _draw(rng: np.random.Generator, scale: np.ndarray, distribution: str) -> np.ndarray:
@@ -145,3 +163,28 @@ def sample_press_perturbation(cfg: PerturbationConfig, rng: np.random.Generator)
 def sample_repeatability(cfg: PerturbationConfig, rng: np.random.Generator) -> np.ndarray:
     """Achieved-minus-commanded TCP position (3, mm): ±repeatability read as 3σ."""
     return np.clip(rng.standard_normal(3), -3, 3) * (cfg.robot.repeatability_mm / 3.0)
+
+
+def sample_line_disturbances(cfg: PerturbationConfig, rng: np.random.Generator,
+                             positions_mm: np.ndarray) -> np.ndarray:
+    """Press disturbances ``(K, 5)`` (as :func:`sample_press_perturbation`) at K locations along a line.
+
+    ``positions_mm``: the locations' arc positions along the line, in order. With
+    ``press.correlation_length_mm == 0`` these are K independent draws (the same stream as K calls of
+    :func:`sample_press_perturbation`); otherwise a stationary Gauss–Markov process (module docstring).
+    """
+    s = np.asarray(positions_mm, dtype=float).reshape(-1)
+    L = cfg.press.correlation_length_mm
+    if L == 0:
+        return np.array([sample_press_perturbation(cfg, rng) for _ in s]).reshape(len(s), 5)
+    p = cfg.press
+    scale = np.array([p.x_mm, p.y_mm, p.depth_mm, p.roll_deg, p.pitch_deg]) * cfg.scale
+    z = np.empty((len(s), 5))
+    for k in range(len(s)):
+        xi = rng.standard_normal(5)
+        if k == 0:
+            z[k] = xi
+        else:
+            rho = math.exp(-abs(s[k] - s[k - 1]) / L)
+            z[k] = rho * z[k - 1] + math.sqrt(1.0 - rho * rho) * xi
+    return _marginal(z, scale, cfg.distribution)

@@ -4,9 +4,15 @@
 # roll/pitch 0.4 deg, x/y 0.4 mm; placement height 0.05 mm, roll/pitch 0.1 deg, x 0.5 mm, y 0.4 mm,
 # yaw 0.2 deg) gave single-press tactile quality 86.6 / 76.9 / 63.6 / 53.9 %; interpolating to the
 # paper's 61.4 % gives scale 0.72, baked into the values below.
+# Along a line the press disturbances are correlated over correlation_length_mm (twin/perturbation.py):
+# what a nominal command meets at a location — the local height and slope of a printed plate that is only
+# approximately planar, the fixture's give — is much like what it met one 12 mm step before. 48 mm (four
+# steps, ρ = 0.78 between neighbours; about a third of a line) is our choice, not the paper's; it leaves each
+# location's distribution (so the calibration above) unchanged. README, "Disturbances along a line": the
+# sweep 0/24/48/96 mm, and why the paper's own attempts imply ρ ≥ ½ (L ≥ 17 mm).
 name: paper
 distribution: normal
 scale: 1.0
 placement: {height_mm: 0.036, roll_deg: 0.072, pitch_deg: 0.072, x_mm: 0.36, y_mm: 0.288, yaw_deg: 0.144}
-press: {depth_mm: 0.072, roll_deg: 0.288, pitch_deg: 0.288, x_mm: 0.288, y_mm: 0.288}
+press: {depth_mm: 0.072, roll_deg: 0.288, pitch_deg: 0.288, x_mm: 0.288, y_mm: 0.288, correlation_length_mm: 48.0}
 robot: {repeatability_mm: 0.1, encoder_noise_rad: 2.0e-5}

@@ -66,6 +66,31 @@ def test_single_press_does_not_depend_on_the_policy_and_disturbances_are_not_inh
     assert all(np.array_equal(a, b) for a, b in zip(images["accepting"], images["rejecting"], strict=True))
 
 
+def test_inherited_corrections_pay_off_only_when_neighbouring_disturbances_are_alike(en01):
+    """Algorithm 1's inheritance helps only where neighbouring locations' disturbances are alike.
+
+    With independent disturbances a correction made for one location misleads the next (its error
+    becomes e_k+1 − e_k); correlated along the line, it carries over.
+    """
+    plate, hm = en01
+    press = dict(depth_mm=0.1, roll_deg=0.4, pitch_deg=0.4, x_mm=0.4, y_mm=0.4)
+    attempts, first_ok = {}, {}
+    for L in (0.0, 1000.0):
+        pert = PerturbationConfig(press=PressPerturbationConfig(**press, correlation_length_mm=L))
+        n, ok, locs = 0, 0, 0
+        for line in (0, 1, 2, 3):
+            with TwinWorld(perturbation=pert, rng=np.random.default_rng(line)) as w:
+                w.place_plate(plate, hm)
+                reading = read_line(w, plate, line, "oracle", None, Inspector(), ContactConfig(), ReadConfig(),
+                                    np.random.default_rng([4, line]))
+            n += sum(r.attempts for r in reading.retained)
+            ok += sum(r.attempts == 1 for r in reading.retained[1:])
+            locs += len(reading.retained)
+        attempts[L], first_ok[L] = n / locs, ok / (locs - 4)
+    assert attempts[1000.0] < attempts[0.0] - 0.2, attempts
+    assert first_ok[1000.0] > 0.85 and first_ok[0.0] < 0.7, first_ok
+
+
 def test_read_config_validation():
     with pytest.raises(ValueError, match="strategies"):
         ReadAppConfig(strategies=["wiggle"])

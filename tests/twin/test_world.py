@@ -15,6 +15,7 @@ from twin.perturbation import (
     PlacementErrorConfig,
     PressPerturbationConfig,
     placement_error_vector,
+    sample_line_disturbances,
     sample_placement_error,
     sample_press_perturbation,
 )
@@ -130,6 +131,32 @@ def test_press_perturbations_follow_the_profile():
         PerturbationConfig(distribution="cauchy")
     with pytest.raises(ValueError, match="perturbation.press.depth_mm"):
         PressPerturbationConfig(depth_mm=-1)
+
+
+def test_line_disturbances_keep_the_marginal_and_correlate_with_distance():
+    press = dict(depth_mm=0.1, roll_deg=0.4, pitch_deg=0.3, x_mm=0.5, y_mm=0.2)
+    xs = np.arange(12) * 12.0
+    iid = PerturbationConfig(press=PressPerturbationConfig(**press))
+    rng_a, rng_b = np.random.default_rng(3), np.random.default_rng(3)
+    np.testing.assert_array_equal(sample_line_disturbances(iid, rng_a, xs),
+                                  [sample_press_perturbation(iid, rng_b) for _ in xs])  # L = 0: K independent draws
+    sigma = np.array([0.5, 0.2, 0.1, 0.4, 0.3])
+    for distribution, var in (("normal", 0.9733), ("uniform", 1 / 3)):  # variance of N(0,1) clipped at ±3; U(-1,1)
+        cfg = PerturbationConfig(distribution=distribution,
+                                 press=PressPerturbationConfig(**press, correlation_length_mm=40.0))
+        rng = np.random.default_rng(0)
+        d = np.array([sample_line_disturbances(cfg, rng, xs) for _ in range(3000)])  # (lines, K, 5)
+        assert d.shape == (3000, 12, 5)
+        for k in (0, 11):  # stationary: the same spread at the first and the last location
+            np.testing.assert_allclose(d[:, k].std(axis=0), sigma * np.sqrt(var), rtol=0.06)
+        assert np.all(np.abs(d) <= (3.0 if distribution == "normal" else 1.0) * sigma + 1e-12)
+        lag1 = np.mean([np.corrcoef(d[:, k, 0], d[:, k + 1, 0])[0, 1] for k in range(11)])
+        lag3 = np.mean([np.corrcoef(d[:, k, 0], d[:, k + 3, 0])[0, 1] for k in range(9)])
+        assert lag1 == pytest.approx(np.exp(-12 / 40), abs=0.05) and lag3 == pytest.approx(np.exp(-36 / 40), abs=0.05)
+    uneven = sample_line_disturbances(cfg, np.random.default_rng(1), [0.0, 0.001, 500.0])
+    assert np.all(np.abs(uneven[1] - uneven[0]) < 0.03 * sigma)  # 1 µm apart: almost the same disturbance
+    with pytest.raises(ValueError, match="perturbation.press.correlation_length_mm"):
+        PressPerturbationConfig(correlation_length_mm=-5.0)
 
 
 def test_nominal_trajectory_steps_along_the_line(en01):

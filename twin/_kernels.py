@@ -8,8 +8,9 @@ calls. The mathematics is the one documented in :mod:`twin.sensor`; the stencils
 on a machine pays the compilation (seconds).
 
 Penetration is sparse (a few per cent of the pixels touch a dot), so :func:`penetration` skips
-16 × 16 tiles that provably cannot touch the plate: the highest elevation under a tile's footprint,
-read from the height map's block maxima, plus the deepest gel-plane point of the tile is ≤ 0.
+16 × 16 super-tiles, then 8 × 8 tiles, that provably cannot touch the plate: the highest elevation
+under the footprint, read from the height map's block maxima, plus the deepest gel-plane point of
+the tile is ≤ 0.
 """
 
 from __future__ import annotations
@@ -64,70 +65,104 @@ def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse)
     receives the mean of δ over f × f blocks: ``cv2.resize(δ, INTER_AREA)``, at no extra pass.
     """
     H, W = out.shape
-    hh, hw = elev.shape
-    nbh, nbw = bmax.shape
     f = H // coarse.shape[0] if coarse.shape[0] > 0 else 0
     total = 0.0
-    for tv in range(0, H, TILE):
-        v1 = min(tv + TILE, H)
-        for tu in range(0, W, TILE):
-            u1 = min(tu + TILE, W)
-            # footprint of the tile's corners in the height map, and the deepest gel-plane point
-            xmin = xmax = a00 * tu + a01 * tv + b0
-            ymin = ymax = a10 * tu + a11 * tv + b1
-            pmax = p0 + pu * tu + pv * tv
-            for cu, cv in ((u1 - 1, tv), (tu, v1 - 1), (u1 - 1, v1 - 1)):
-                x = a00 * cu + a01 * cv + b0
-                y = a10 * cu + a11 * cv + b1
-                xmin = min(xmin, x)
-                xmax = max(xmax, x)
-                ymin = min(ymin, y)
-                ymax = max(ymax, y)
-                pmax = max(pmax, p0 + pu * cu + pv * cv)
-            j0 = max(math.floor((xmin - 1.0) / BLOCK), 0)
-            j1 = min(math.floor((xmax + 1.0) / BLOCK), nbw - 1)
-            i0 = max(math.floor((ymin - 1.0) / BLOCK), 0)
-            i1 = min(math.floor((ymax + 1.0) / BLOCK), nbh - 1)
-            emax = 0.0
-            for i in range(i0, i1 + 1):
-                for j in range(j0, j1 + 1):
-                    emax = max(emax, bmax[i, j])
-            if pmax + emax <= 0.0:  # ``out`` arrives zeroed
+    S = 2 * TILE  # super-tiles first: most of a frame is far from any dot
+    for sv in range(0, H, S):
+        sv1 = min(sv + S, H)
+        for su in range(0, W, S):
+            su1 = min(su + S, W)
+            if _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, su, sv, su1, sv1)[0] <= 0.0:
                 continue
-            inside = xmin >= 0.0 and ymin >= 0.0 and xmax < hw - 1 and ymax < hh - 1
-            for v in range(tv, v1):
-                cx = a01 * v + b0
-                cy = a11 * v + b1
-                pl = p0 + pv * v
-                o = out[v]
-                if emax == 0.0:  # flat base under the whole tile: the gel meets it along its plane
-                    for u in range(tu, u1):
-                        o[u] = max(pl + pu * u, 0.0)
-                elif inside:  # the whole footprint is inside the height map: no border tests
-                    for u in range(tu, u1):
-                        x = cx + a00 * u
-                        y = cy + a10 * u
-                        j = int(x)
-                        i = int(y)
-                        fx = x - j
-                        fy = y - i
-                        e = ((elev[i, j] * (1.0 - fx) + elev[i, j + 1] * fx) * (1.0 - fy)
-                             + (elev[i + 1, j] * (1.0 - fx) + elev[i + 1, j + 1] * fx) * fy)
-                        o[u] = max(pl + pu * u + e, 0.0)
-                else:
-                    for u in range(tu, u1):
-                        o[u] = max(pl + pu * u + _sample(elev, cx + a00 * u, cy + a10 * u), 0.0)
-                rs = 0.0
-                for c0 in range(tu, u1, max(f, 1)):
-                    cs = 0.0
-                    for u in range(c0, min(c0 + max(f, 1), u1)):
-                        cs += o[u]
-                    rs += cs
-                    if f:
-                        coarse[v // f, c0 // f] += cs
-                total += rs
+            for tv in range(sv, sv1, TILE):
+                v1 = min(tv + TILE, H)
+                for tu in range(su, su1, TILE):
+                    u1 = min(tu + TILE, W)
+                    total += _tile(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f,
+                                   tu, tv, u1, v1)
     if f:
         coarse /= f * f
+    return total
+
+
+@njit(**_JIT)
+def _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1):  # pragma: no cover - compiled
+    """Bound on δ over the pixels [tu, u1) × [tv, v1); ≤ 0 means none of them can touch the plate.
+
+    The bound: the highest elevation under their footprint (± 1 px: the bilinear neighbours) plus the
+    deepest gel-plane point. Returns ``(bound, emax, xmin, xmax, ymin, ymax)`` (footprint in height-map pixels).
+    """
+    nbh, nbw = bmax.shape
+    # footprint of the corners in the height map (the map is affine), and the deepest gel-plane point
+    xmin = xmax = a00 * tu + a01 * tv + b0
+    ymin = ymax = a10 * tu + a11 * tv + b1
+    pmax = p0 + pu * tu + pv * tv
+    for cu, cv in ((u1 - 1, tv), (tu, v1 - 1), (u1 - 1, v1 - 1)):
+        x = a00 * cu + a01 * cv + b0
+        y = a10 * cu + a11 * cv + b1
+        xmin = min(xmin, x)
+        xmax = max(xmax, x)
+        ymin = min(ymin, y)
+        ymax = max(ymax, y)
+        pmax = max(pmax, p0 + pu * cu + pv * cv)
+    j0 = max(math.floor((xmin - 1.0) / BLOCK), 0)
+    j1 = min(math.floor((xmax + 1.0) / BLOCK), nbw - 1)
+    i0 = max(math.floor((ymin - 1.0) / BLOCK), 0)
+    i1 = min(math.floor((ymax + 1.0) / BLOCK), nbh - 1)
+    emax = 0.0
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            emax = max(emax, bmax[i, j])
+    return pmax + emax, emax, xmin, xmax, ymin, ymax
+
+
+@njit(**_JIT)
+def _tile(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f, tu, tv, u1, v1):  # pragma: no cover
+    """One tile of :func:`penetration`; returns its Σ δ (0 for a tile that cannot touch: left as it was)."""
+    hh, hw = elev.shape
+    total = 0.0
+    reach, emax, xmin, xmax, ymin, ymax = _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1)
+    if reach <= 0.0:  # ``out`` arrives zeroed
+        return total
+    inside = xmin >= 0.0 and ymin >= 0.0 and xmax < hw - 1 and ymax < hh - 1
+    for v in range(tv, v1):
+        cx = a01 * v + b0
+        cy = a11 * v + b1
+        pl = p0 + pv * v
+        o = out[v]
+        if emax == 0.0:  # flat base under the whole tile: the gel meets it along its plane
+            for u in range(tu, u1):
+                o[u] = max(pl + pu * u, 0.0)
+        elif inside:  # the whole footprint is inside the height map: no border tests
+            for u in range(tu, u1):
+                x = cx + a00 * u
+                y = cy + a10 * u
+                j = int(x)
+                i = int(y)
+                fx = x - j
+                fy = y - i
+                e = ((elev[i, j] * (1.0 - fx) + elev[i, j + 1] * fx) * (1.0 - fy)
+                     + (elev[i + 1, j] * (1.0 - fx) + elev[i + 1, j + 1] * fx) * fy)
+                o[u] = max(pl + pu * u + e, 0.0)
+        else:
+            for u in range(tu, u1):
+                o[u] = max(pl + pu * u + _sample(elev, cx + a00 * u, cy + a10 * u), 0.0)
+        if f == 4 and u1 - tu == 8:  # the common case, unrolled (the same sums in the same order)
+            c0s = 0.0 + o[tu] + o[tu + 1] + o[tu + 2] + o[tu + 3]
+            c1s = 0.0 + o[tu + 4] + o[tu + 5] + o[tu + 6] + o[tu + 7]
+            coarse[v // 4, tu // 4] += c0s
+            coarse[v // 4, tu // 4 + 1] += c1s
+            total += c0s + c1s
+            continue
+        rs = 0.0
+        for c0 in range(tu, u1, max(f, 1)):
+            cs = 0.0
+            for u in range(c0, min(c0 + max(f, 1), u1)):
+                cs += o[u]
+            rs += cs
+            if f:
+                coarse[v // f, c0 // f] += cs
+        total += rs
     return total
 
 
@@ -237,3 +272,31 @@ def spread_max(delta, small, out):  # pragma: no cover - compiled
             o[u + 1] = max(dr[u + 1], c * tm + d * t)
             o[u + 2] = max(dr[u + 2], d * t + c * tp)
             o[u + 3] = max(dr[u + 3], b * t + a * tp)
+
+
+@njit(**_JIT)
+def contrast(gray, hist, p_lo, p_hi, min_range, out):  # pragma: no cover - compiled
+    """``out = lut[gray]`` for the percentile stretch of :func:`twin.sensor.contrast_map`, in one call.
+
+    ``p_lo``, ``p_hi``: fractions (0.02, 0.98); the percentile is the first grey level whose
+    cumulative share of ``hist`` reaches it (``np.searchsorted`` on the normalised cumulative sum);
+    ``lut[k] = trunc(clip((k − lo)·255 / max(hi − lo, min_range), 0, 255))``.
+    """
+    n = gray.size
+    lo = hi = 256
+    c = 0
+    for k in range(256):
+        c += hist[k]
+        if lo == 256 and c / n >= p_lo:
+            lo = k
+        if c / n >= p_hi:
+            hi = k
+            break
+    scale = 255.0 / max(float(hi - lo), min_range)
+    lut = np.empty(256, np.uint8)
+    for k in range(256):
+        lut[k] = np.uint8(min(max((k - lo) * scale, 0.0), 255.0))
+    g = gray.reshape(-1)
+    o = out.reshape(-1)
+    for i in range(n):
+        o[i] = lut[g[i]]

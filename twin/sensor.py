@@ -169,6 +169,10 @@ def contrast_map(gray: np.ndarray, low_pct: float = 2.0, high_pct: float = 98.0,
     """
     if gray.dtype != np.uint8:
         raise TypeError(f"contrast_map needs uint8, got {gray.dtype}")
+    if hist is not None and gray.flags.c_contiguous:  # the sensor's path: percentiles, table, lookup compiled
+        out = np.empty(gray.shape, np.uint8)
+        _kernels.contrast(gray, np.asarray(hist, np.int64), low_pct / 100.0, high_pct / 100.0, float(min_range), out)
+        return out
     if hist is None:
         hist = cv2.calcHist([gray], [0], None, [256], [0, 256]).ravel()
     cdf = np.cumsum(hist) / gray.size

@@ -115,3 +115,24 @@ def test_luminance_histogram_counts_the_difference_image(en01, sensor, location)
     np.testing.assert_array_equal(raw, f.raw_gray)
     np.testing.assert_array_equal(hist, np.bincount(diff.ravel(), minlength=256))
     assert hist.sum() == H * W and diff.max() > 100  # the dots stand out of the reference frame
+
+
+@pytest.mark.parametrize("case", ["noisy", "flat", "two_levels", "dark_with_bright_dots"])
+def test_contrast_kernel_is_the_percentile_stretch(case, sensor):
+    from twin.sensor import contrast_map
+
+    rng = np.random.default_rng(7)
+    gray = {
+        "noisy": np.clip(rng.normal(60, 30, (400, 700)), 0, 255),
+        "flat": np.full((400, 700), 37),
+        "two_levels": np.where(rng.random((400, 700)) < 0.5, 10, 200),
+        "dark_with_bright_dots": np.where(rng.random((400, 700)) < 0.03, 240, rng.integers(0, 20, (400, 700))),
+    }[case].astype(np.uint8)
+    lut = _lut_from(gray, sensor)  # the stretch written with numpy: cumsum, searchsorted, clip, truncation
+    expected = cv2.LUT(gray, lut)
+    cfg = sensor.cfg
+    hist = np.bincount(gray.ravel(), minlength=256)  # as the luminance kernel counts it
+    np.testing.assert_array_equal(contrast_map(gray, cfg.contrast_low_pct, cfg.contrast_high_pct,
+                                               cfg.contrast_min_range, hist=hist), expected)
+    if case == "dark_with_bright_dots":
+        assert expected.max() == 255 and (expected == 255).mean() > 0.02  # the dots saturate, the rest spreads

@@ -14,8 +14,8 @@ part of the accepted contact: the corrections applied so far (the accepted pose 
 first command, added to what was inherited). The disturbance itself is not passed on, but a correction
 that compensated it is: that helps the next location as far as neighbouring disturbances are alike
 (the plate's placement error; a correlation length), and misleads it where they are independent.
-So ``single`` and ``retry`` never change their commands: ``single``'s
-presses do not depend on the policy at all, ``retry``'s only through when it stops.
+So ``single`` and ``retry`` never change their commands: ``single``'s presses do not depend on the
+policy at all, ``retry``'s only through when it stops.
 
 Strategies: ``single`` (one press), ``retry`` (re-press the same pose), ``position`` (apply only the
 position part of Δû), ``full`` (position and orientation), ``oracle`` (the true correction from the

@@ -121,7 +121,7 @@ def _draw(rng: np.random.Generator, scale: np.ndarray, distribution: str) -> np.
     scale = np.asarray(scale, dtype=float)
     if distribution == "uniform":
         return rng.uniform(-1.0, 1.0, size=scale.shape) * scale
-    return np.clip(rng.standard_normal(scale.shape), -3.0, 3.0) * scale
+    return _marginal(rng.standard_normal(scale.shape), scale, distribution)
 
 
 def sample_placement_error(cfg: PerturbationConfig, rng: np.random.Generator,
@@ -154,10 +154,15 @@ def plate_centre_mm(plate) -> tuple[float, float]:
     return ((x0 + x1) / 2, (y0 + y1) / 2)
 
 
+def _press_spread(cfg: PerturbationConfig) -> np.ndarray:
+    """σ (or half-width) of ``[x_mm, y_mm, depth_mm, roll_deg, pitch_deg]``, scaled."""
+    p = cfg.press
+    return np.array([p.x_mm, p.y_mm, p.depth_mm, p.roll_deg, p.pitch_deg]) * cfg.scale
+
+
 def sample_press_perturbation(cfg: PerturbationConfig, rng: np.random.Generator) -> np.ndarray:
     """``[x_mm, y_mm, depth_mm, roll_deg, pitch_deg]`` for one press."""
-    p = cfg.press
-    return _draw(rng, np.array([p.x_mm, p.y_mm, p.depth_mm, p.roll_deg, p.pitch_deg]) * cfg.scale, cfg.distribution)
+    return _draw(rng, _press_spread(cfg), cfg.distribution)
 
 
 def sample_repeatability(cfg: PerturbationConfig, rng: np.random.Generator) -> np.ndarray:
@@ -177,8 +182,6 @@ def sample_line_disturbances(cfg: PerturbationConfig, rng: np.random.Generator,
     L = cfg.press.correlation_length_mm
     if L == 0:
         return np.array([sample_press_perturbation(cfg, rng) for _ in s]).reshape(len(s), 5)
-    p = cfg.press
-    scale = np.array([p.x_mm, p.y_mm, p.depth_mm, p.roll_deg, p.pitch_deg]) * cfg.scale
     z = np.empty((len(s), 5))
     for k in range(len(s)):
         xi = rng.standard_normal(5)
@@ -187,4 +190,4 @@ def sample_line_disturbances(cfg: PerturbationConfig, rng: np.random.Generator,
         else:
             rho = math.exp(-abs(s[k] - s[k - 1]) / L)
             z[k] = rho * z[k - 1] + math.sqrt(1.0 - rho * rho) * xi
-    return _marginal(z, scale, cfg.distribution)
+    return _marginal(z, _press_spread(cfg), cfg.distribution)

@@ -54,7 +54,7 @@ def _sample(elev, x, y):  # pragma: no cover - compiled
 
 
 @njit(**_JIT)
-def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse):  # pragma: no cover - compiled
+def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, tspan):  # pragma: no cover
     """Rigid penetration ``δ = max(0, z_P + e)`` of the undeformed gel plane; returns ``Σ δ`` (mm).
 
     Pixel (u, v) samples the height map ``elev`` bilinearly at column ``a00·u + a01·v + b0`` and row
@@ -63,10 +63,14 @@ def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse)
     arrive filled with zeros (only tiles that can touch the plate are written). ``coarse`` (zeroed,
     shape ``(H // f, W // f)`` for an integer factor f dividing H and W, or (0, 0) for none)
     receives the mean of δ over f × f blocks: ``cv2.resize(δ, INTER_AREA)``, at no extra pass.
+    ``tspan`` (shape ``(⌈H / 8⌉, 2)``) receives, per row of 8 × 8 tiles, the columns ``[lo, hi)``
+    spanned by the tiles written (``(W, 0)`` for none): δ is zero outside them.
     """
     H, W = out.shape
     f = H // coarse.shape[0] if coarse.shape[0] > 0 else 0
     total = 0.0
+    tspan[:, 0] = W
+    tspan[:, 1] = 0
     S = 2 * TILE  # super-tiles first: most of a frame is far from any dot
     for sv in range(0, H, S):
         sv1 = min(sv + S, H)
@@ -78,8 +82,14 @@ def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse)
                 v1 = min(tv + TILE, H)
                 for tu in range(su, su1, TILE):
                     u1 = min(tu + TILE, W)
-                    total += _tile(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f,
+                    reach = _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1)
+                    if reach[0] <= 0.0:  # ``out`` arrives zeroed
+                        continue
+                    total += _tile(elev, reach, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f,
                                    tu, tv, u1, v1)
+                    t = tv // TILE
+                    tspan[t, 0] = min(tspan[t, 0], tu)
+                    tspan[t, 1] = max(tspan[t, 1], u1)
     if f:
         coarse /= f * f
     return total
@@ -117,13 +127,11 @@ def _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1):  # pra
 
 
 @njit(**_JIT)
-def _tile(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f, tu, tv, u1, v1):  # pragma: no cover
-    """One tile of :func:`penetration`; returns its Σ δ (0 for a tile that cannot touch: left as it was)."""
+def _tile(elev, reach, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f, tu, tv, u1, v1):  # pragma: no cover
+    """One tile of :func:`penetration` that may touch the plate (``reach``: its :func:`_reach`); returns its Σ δ."""
     hh, hw = elev.shape
     total = 0.0
-    reach, emax, xmin, xmax, ymin, ymax = _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1)
-    if reach <= 0.0:  # ``out`` arrives zeroed
-        return total
+    _, emax, xmin, xmax, ymin, ymax = reach
     inside = xmin >= 0.0 and ymin >= 0.0 and xmax < hw - 1 and ymax < hh - 1
     for v in range(tv, v1):
         cx = a01 * v + b0
@@ -177,101 +185,204 @@ def _reflect(i, n):  # pragma: no cover - compiled
 
 
 @njit(**_JIT)
-def shear(w, sx, sy, out):  # pragma: no cover - compiled
-    """``out = max(0, w − w·(sx·∂w/∂u + sy·∂w/∂v))``: the first-order tangential drag of a tilted press.
+def _nonzero_span(row):  # pragma: no cover - compiled
+    """``(first, last + 1)`` of the non-zero entries of ``row``, ``(n, 0)`` if there are none."""
+    n = row.shape[0]
+    lo = 0
+    while lo < n and row[lo] == 0.0:
+        lo += 1
+    if lo == n:
+        return n, 0
+    hi = n
+    while row[hi - 1] == 0.0:
+        hi -= 1
+    return lo, hi
 
-    ``sx``, ``sy`` already include the Sobel normalisation (1 / (8·pixel pitch)) and the shear gain;
-    ``∂/∂u``, ``∂/∂v`` are unscaled 3 × 3 Sobel derivatives.
+
+@njit(**_JIT)
+def _spread_row(dr, small, sspan, v, tlo, thi, tmp, o):  # pragma: no cover - compiled
+    """Row ``v`` of ``w = max(δ, up₄(small))`` into ``o``; returns the span outside which it is zero.
+
+    ``up₄`` is ``cv2.resize(INTER_LINEAR)`` by 4: output pixel u samples ``(u + ½)/4 − ½`` of
+    ``small``, i.e. for u = 4j + k the weights (⅜, ⅝), (⅛, ⅞) on columns (j − 1, j) for k = 0, 1
+    and (⅞, ⅛), (⅝, ⅜) on (j, j + 1) for k = 2, 3 (rows likewise); coordinates are clamped at the
+    borders. ``sspan``: the non-zero span of each row of ``small``; ``[tlo, thi)``: the columns of
+    the tiles in which the penetration wrote this row of δ (``dr``), zero elsewhere. Outside both,
+    every term is zero, so only the parts that can differ from zero are computed. ``tmp``: scratch
+    of ``small``'s width + 2. (Loops run over slices from a constant start: numba's negative-index
+    handling then folds away and they vectorise.)
     """
-    H, W = w.shape
-    fsx, fsy = np.float32(sx), np.float32(sy)
+    W = o.shape[0]
+    h4, w4 = small.shape
+    y = (v + 0.5) / 4 - 0.5
+    i0 = math.floor(y)
+    fy = np.float32(y - i0)
+    if i0 < 0:
+        i0, fy = 0, np.float32(0.0)
+    i1 = min(i0 + 1, h4 - 1)
+    j0, j1 = min(sspan[i0, 0], sspan[i1, 0]), max(sspan[i0, 1], sspan[i1, 1])
+    lo, hi = W, 0
+    zero = np.float32(0.0)
+    if j1 > j0:  # outputs 4j .. 4j + 3 read columns j − 1 .. j + 1: non-zero for j in [j0 − 1, j1 + 1) only
+        ja, jb = max(j0 - 1, 0), min(j1 + 1, w4)
+        ca, cb = max(ja - 1, 0), min(jb + 1, w4)  # the columns they read; tmp[j + 1] holds column j
+        s0, s1, tt = small[i0, ca:cb], small[i1, ca:cb], tmp[ca + 1:cb + 1]
+        for j in range(cb - ca):
+            tt[j] = s0[j] + (s1[j] - s0[j]) * fy
+        tmp[0], tmp[w4 + 1] = tmp[1], tmp[w4]  # clamped borders (read only when ja = 0, jb = w4)
+        a, b, c, d = np.float32(0.375), np.float32(0.625), np.float32(0.125), np.float32(0.875)
+        tt, oo = tmp[ja:jb + 2], o[4 * ja:4 * jb]
+        for m in range(jb - ja):
+            tm, t, tp = tt[m], tt[m + 1], tt[m + 2]
+            oo[4 * m] = a * tm + b * t
+            oo[4 * m + 1] = c * tm + d * t
+            oo[4 * m + 2] = d * t + c * tp
+            oo[4 * m + 3] = b * t + a * tp
+        lo, hi = 4 * ja, 4 * jb
+        o[:lo] = zero
+        o[hi:] = zero
+    else:
+        o[:] = zero
+    if thi > tlo:  # max(δ, ·) where δ was written (elsewhere δ = +0 and max(+0, x ≥ +0) = x)
+        dd, oo = dr[tlo:thi], o[tlo:thi]
+        for u in range(thi - tlo):
+            oo[u] = max(dd[u], oo[u])
+        lo, hi = min(lo, tlo), max(hi, thi)
+    return lo, hi
+
+
+@njit(**_JIT)
+def _shear_row(r0, r1, r2, fsx, fsy, lo, hi, o):  # pragma: no cover - compiled
+    """``o = max(0, w − w·(sx·∂w/∂u + sy·∂w/∂v))`` for the middle row ``r1`` of three rows of ``w``.
+
+    The first-order tangential drag of a tilted press; ``sx``, ``sy`` include the Sobel
+    normalisation (1 / (8·pixel pitch)) and the shear gain; ``∂/∂u``, ``∂/∂v`` are unscaled 3 × 3
+    Sobel derivatives. ``r1`` is zero outside ``[lo, hi)``, and so is the result (w = 0 there).
+    """
+    W = o.shape[0]
     two, zero = np.float32(2.0), np.float32(0.0)
-    for v in range(H):
-        r0, r1, r2, o = w[_reflect(v - 1, H)], w[v], w[_reflect(v + 1, H)], out[v]
-        for u in range(1, W - 1):
-            gx = (r0[u + 1] - r0[u - 1]) + two * (r1[u + 1] - r1[u - 1]) + (r2[u + 1] - r2[u - 1])
-            gy = (r2[u - 1] - r0[u - 1]) + two * (r2[u] - r0[u]) + (r2[u + 1] - r0[u + 1])
-            c = r1[u]
-            o[u] = max(c - c * (fsx * gx + fsy * gy), zero)
-        for u, nb in ((0, 1), (W - 1, W - 2)):  # reflected columns: u ± 1 → the same neighbour, ∂/∂u = 0
+    o[:] = zero
+    a, b = max(lo, 1) - 1, min(hi, W - 1) + 1  # columns [a + 1, b − 1) and their neighbours
+    if b - a >= 3:
+        q0, q1, q2, oo = r0[a:b], r1[a:b], r2[a:b], o[a:b]
+        for u in range(1, b - a - 1):
+            gx = (q0[u + 1] - q0[u - 1]) + two * (q1[u + 1] - q1[u - 1]) + (q2[u + 1] - q2[u - 1])
+            gy = (q2[u - 1] - q0[u - 1]) + two * (q2[u] - q0[u]) + (q2[u + 1] - q0[u + 1])
+            c = q1[u]
+            oo[u] = max(c - c * (fsx * gx + fsy * gy), zero)
+    for u, nb in ((0, 1), (W - 1, W - 2)):  # reflected columns: u ± 1 → the same neighbour, ∂/∂u = 0
+        if lo <= u < hi:
             gy = two * (r2[nb] - r0[nb]) + two * (r2[u] - r0[u])
             c = r1[u]
             o[u] = max(c - c * (fsy * gy), zero)
 
 
 @njit(**_JIT)
-def luminance(w, kx, ky, lx, ly, lz, gain, base, noise, oy, ox, raw, diff, hist):  # pragma: no cover
-    """Raw luminance image and its difference to the reference frame.
+def _shade_row(r0, r1, r2, fkx, fky, flx, fly, flz, fg, lo, hi, row):  # pragma: no cover - compiled
+    """Shading of the middle row ``r1`` of three rows of ``w`` (see :func:`optics`) into ``row``.
 
-    ``I = (lx·∂w/∂x + ly·∂w/∂y + lz) / |(∂w/∂x, ∂w/∂y, 1)| + gain·w + base + noise`` with
-    ``∂w/∂x = kx·Sobel_u``, ``∂w/∂y = ky·Sobel_v`` and ``base`` the background minus ``lz``;
-    ``raw = u8(I)``, ``diff = u8(raw − reference)``, ``u8``: to nearest, saturated to 0..255;
-    ``hist``: the 256-bin histogram of ``diff``. Per row, one loop computes I (branch-free, so it
-    vectorises), one quantises it and one counts.
+    Outside ``[lo, hi)`` the 3 × 3 neighbourhood of w is zero, so ∇w = 0 and the shading is ``lz``
+    exactly: only ``[lo, hi)`` is computed (branch-free, so it vectorises).
     """
-    H, W = w.shape
-    fkx, fky, flx, fly, flz, fg = (np.float32(kx), np.float32(ky), np.float32(lx), np.float32(ly),
-                                   np.float32(lz), np.float32(gain))
-    one, two, half, zero, top = np.float32(1.0), np.float32(2.0), np.float32(0.5), np.float32(0.0), np.float32(255.0)
-    row = np.empty(W, np.float32)
-    h = np.zeros((4, 256), np.int32)  # int32: twice as fast as int64 here; a frame has < 2³¹ pixels
-    for v in range(H):
-        r0, r1, r2 = w[_reflect(v - 1, H)], w[v], w[_reflect(v + 1, H)]
-        for u in range(1, W - 1):
-            gx = fkx * ((r0[u + 1] - r0[u - 1]) + two * (r1[u + 1] - r1[u - 1]) + (r2[u + 1] - r2[u - 1]))
-            gy = fky * ((r2[u - 1] - r0[u - 1]) + two * (r2[u] - r0[u]) + (r2[u + 1] - r0[u + 1]))
-            row[u] = (gx * flx + gy * fly + flz) / np.sqrt(gx * gx + gy * gy + one) + fg * r1[u]
-        for u, nb in ((0, 1), (W - 1, W - 2)):  # reflected columns: ∂/∂u = 0
+    W = row.shape[0]
+    one, two = np.float32(1.0), np.float32(2.0)
+    row[:] = flz
+    a, b = max(lo, 1) - 1, min(hi, W - 1) + 1  # columns [a + 1, b − 1) and their neighbours
+    if b - a >= 3:
+        q0, q1, q2, rr = r0[a:b], r1[a:b], r2[a:b], row[a:b]
+        for u in range(1, b - a - 1):
+            gx = fkx * ((q0[u + 1] - q0[u - 1]) + two * (q1[u + 1] - q1[u - 1]) + (q2[u + 1] - q2[u - 1]))
+            gy = fky * ((q2[u - 1] - q0[u - 1]) + two * (q2[u] - q0[u]) + (q2[u + 1] - q0[u + 1]))
+            rr[u] = (gx * flx + gy * fly + flz) / np.sqrt(gx * gx + gy * gy + one) + fg * q1[u]
+    for u, nb in ((0, 1), (W - 1, W - 2)):  # reflected columns: ∂/∂u = 0
+        if lo <= u < hi:
             gy = fky * (two * (r2[nb] - r0[nb]) + two * (r2[u] - r0[u]))
             row[u] = (gy * fly + flz) / np.sqrt(gy * gy + one) + fg * r1[u]
-        b, n, ro, do = base[v], noise[oy + v, ox:ox + W], raw[v], diff[v]
-        for u in range(W):
-            q = np.int32(min(max(row[u] + b[u] + n[u] + half, zero), top))  # clip; truncation rounds to nearest
-            ro[u] = q
-            do[u] = np.int32(min(max(np.float32(q) - (b[u] + flz) + half, zero), top))
-        for u in range(0, W - 3, 4):  # interleaved counters break the store-to-load chains
-            h[0, do[u]] += 1
-            h[1, do[u + 1]] += 1
-            h[2, do[u + 2]] += 1
-            h[3, do[u + 3]] += 1
-        for u in range(W - W % 4, W):
-            h[0, do[u]] += 1
+
+
+@njit(**_JIT)
+def _histogram(gray, hist):  # pragma: no cover - compiled
+    """256-bin histogram of a C-contiguous uint8 array, read 8 pixels at a time where its size allows."""
+    g = gray.reshape(-1)
+    h = np.zeros((4, 256), np.int32)  # int32: twice as fast as int64 here; interleaved counters break
+    if g.size % 8 == 0:  # the store-to-load chains
+        d = g.view(np.uint64)
+        for i in range(d.size):
+            x = d[i]
+            h[0, x & 255] += 1
+            h[1, (x >> 8) & 255] += 1
+            h[2, (x >> 16) & 255] += 1
+            h[3, (x >> 24) & 255] += 1
+            h[0, (x >> 32) & 255] += 1
+            h[1, (x >> 40) & 255] += 1
+            h[2, (x >> 48) & 255] += 1
+            h[3, x >> 56] += 1
+    else:
+        for i in range(g.size):
+            h[i & 3, g[i]] += 1
     for k in range(256):
         hist[k] = h[0, k] + h[1, k] + h[2, k] + h[3, k]
 
 
 @njit(**_JIT)
-def spread_max(delta, small, out):  # pragma: no cover - compiled
-    """``out = max(δ, up₄(small))``: ``small`` upsampled 4× bilinearly as ``cv2.resize(INTER_LINEAR)`` does.
+def optics(delta, tspan, small, wpre, sx, sy, kx, ky, lx, ly, lz, gain, base, noise, oy, ox,
+           w, raw, diff, hist):  # pragma: no cover - compiled
+    """Spreading, shear, luminance, quantisation and histogram in one pass over the rows.
 
-    Output pixel u samples ``(u + ½)/4 − ½`` of ``small``, i.e. for u = 4j + k the weights
-    (⅜, ⅝), (⅛, ⅞) on columns (j − 1, j) for k = 0, 1 and (⅞, ⅛), (⅝, ⅜) on (j, j + 1) for
-    k = 2, 3 (rows likewise); coordinates are clamped at the borders.
+    * ``w = max(δ, up₄(small))`` (:func:`_spread_row`; ``small``: the blurred coarse grid), or
+      ``w = wpre`` when ``wpre`` is not empty (spreading computed elsewhere);
+    * when ``(sx, sy) ≠ 0``, the shear of :func:`_shear_row`; ``w`` receives the result;
+    * ``I = (lx·∂w/∂x + ly·∂w/∂y + lz) / |(∂w/∂x, ∂w/∂y, 1)| + gain·w + base + noise`` with
+      ``∂w/∂x = kx·Sobel_u``, ``∂w/∂y = ky·Sobel_v`` (3 × 3, BORDER_REFLECT_101) and ``base`` the
+      background minus ``lz``; ``raw = u8(I)``, ``diff = u8(raw − reference)``, ``u8``: to nearest,
+      saturated to 0..255; ``hist``: the 256-bin histogram of ``diff``. ``noise`` is read at
+      ``[oy + v, ox + u]``. Empty ``raw`` (markers: the caller shades ``w`` itself): ``w`` only.
+
+    Each stage lags the one it reads by a row, so the rows it needs are still in cache; every stage
+    computes only the columns where its inputs are not all zero (the spans are exact, so the result
+    is the same as computing every pixel).
     """
-    H = out.shape[0]
-    h4, w4 = small.shape  # out is (4·h4, 4·w4)
-    tmp = np.empty(w4, np.float32)
-    a, b, c, d = np.float32(0.375), np.float32(0.625), np.float32(0.125), np.float32(0.875)
-    for v in range(H):
-        y = (v + 0.5) / 4 - 0.5
-        i0 = math.floor(y)
-        fy = np.float32(y - i0)
-        if i0 < 0:
-            i0, fy = 0, np.float32(0.0)
-        i1 = min(i0 + 1, h4 - 1)
-        s0, s1 = small[i0], small[i1]
-        for j in range(w4):
-            tmp[j] = s0[j] + (s1[j] - s0[j]) * fy
-        dr, o = delta[v], out[v]
-        for j in range(w4):
-            jm = j - 1 if j > 0 else 0
-            jp = j + 1 if j < w4 - 1 else w4 - 1
-            t, tm, tp = tmp[j], tmp[jm], tmp[jp]
-            u = 4 * j
-            o[u] = max(dr[u], a * tm + b * t)
-            o[u + 1] = max(dr[u + 1], c * tm + d * t)
-            o[u + 2] = max(dr[u + 2], d * t + c * tp)
-            o[u + 3] = max(dr[u + 3], b * t + a * tp)
+    H, W = w.shape
+    shade = raw.shape[0] > 0
+    sheared = sx != 0.0 or sy != 0.0
+    sspan = np.empty((small.shape[0], 2), np.int64)
+    for i in range(small.shape[0]):
+        sspan[i, 0], sspan[i, 1] = _nonzero_span(small[i])
+    ring = np.empty((3 if sheared else 0, W), np.float32)  # pre-shear rows r − 2 .. r
+    span = np.empty((H, 2), np.int64)  # w is zero outside span[v]
+    tmp = np.empty(small.shape[1] + 2, np.float32)
+    row = np.empty(W, np.float32)
+    fsx, fsy = np.float32(sx), np.float32(sy)
+    fkx, fky, flx, fly, flz, fg = (np.float32(kx), np.float32(ky), np.float32(lx), np.float32(ly),
+                                   np.float32(lz), np.float32(gain))
+    half, zero, top = np.float32(0.5), np.float32(0.0), np.float32(255.0)
+    for r in range(H + 2):
+        if r < H:
+            dst = ring[r % 3] if sheared else w[r]
+            if wpre.shape[0] > 0:
+                dst[:] = wpre[r]
+                span[r, 0], span[r, 1] = 0, W
+            else:
+                t = r // TILE
+                span[r, 0], span[r, 1] = _spread_row(delta[r], small, sspan, r, tspan[t, 0], tspan[t, 1], tmp, dst)
+        if sheared and 1 <= r <= H:
+            p = r - 1
+            _shear_row(ring[_reflect(p - 1, H) % 3], ring[p % 3], ring[_reflect(p + 1, H) % 3], fsx, fsy,
+                       span[p, 0], span[p, 1], w[p])
+        v = r - 2 if sheared else r - 1
+        if not shade or v < 0 or v >= H:
+            continue
+        a, b = _reflect(v - 1, H), _reflect(v + 1, H)
+        lo = max(min(span[a, 0], span[v, 0], span[b, 0]) - 1, 0)
+        hi = min(max(span[a, 1], span[v, 1], span[b, 1]) + 1, W)
+        _shade_row(w[a], w[v], w[b], fkx, fky, flx, fly, flz, fg, lo, hi, row)
+        bv, n, ro, do = base[v], noise[oy + v, ox:ox + W], raw[v], diff[v]
+        for u in range(W):
+            q = np.int32(min(max(row[u] + bv[u] + n[u] + half, zero), top))  # clip; truncation rounds to nearest
+            ro[u] = q
+            do[u] = np.int32(min(max(np.float32(q) - (bv[u] + flz) + half, zero), top))
+    if shade:
+        _histogram(diff, hist)
 
 
 @njit(**_JIT)
@@ -298,5 +409,14 @@ def contrast(gray, hist, p_lo, p_hi, min_range, out):  # pragma: no cover - comp
         lut[k] = np.uint8(min(max((k - lo) * scale, 0.0), 255.0))
     g = gray.reshape(-1)
     o = out.reshape(-1)
-    for i in range(n):
-        o[i] = lut[g[i]]
+    if n % 8:
+        for i in range(n):
+            o[i] = lut[g[i]]
+        return
+    lw = lut.astype(np.uint64)  # 8 pixels per load and store
+    g8, o8 = g.view(np.uint64), o.view(np.uint64)
+    for i in range(g8.size):
+        x = g8[i]
+        o8[i] = (lw[x & 255] | (lw[(x >> 8) & 255] << 8) | (lw[(x >> 16) & 255] << 16) | (lw[(x >> 24) & 255] << 24)
+                 | (lw[(x >> 32) & 255] << 32) | (lw[(x >> 40) & 255] << 40) | (lw[(x >> 48) & 255] << 48)
+                 | (lw[x >> 56] << 56))

@@ -242,24 +242,25 @@ class TactileSensor:
 
     SPREAD_FACTOR = 4  # the spreading is computed on a grid this many times coarser
 
-    def _spread(self, delta: np.ndarray, coarse: np.ndarray | None = None) -> np.ndarray:
+    def _blurred_coarse(self, coarse: np.ndarray) -> np.ndarray:
+        """``κ·G_σ ∗ δ`` on the coarse grid (``coarse``: δ averaged over its blocks, ``INTER_AREA``)."""
+        cfg, f = self.cfg, self.SPREAD_FACTOR
+        small = cv2.GaussianBlur(coarse, (0, 0), sigmaX=cfg.spread_mm / cfg.pixel_x_mm / f,
+                                 sigmaY=cfg.spread_mm / cfg.pixel_y_mm / f, borderType=cv2.BORDER_REPLICATE)
+        return cv2.multiply(small, float(cfg.spread_gain))
+
+    def _spread(self, delta: np.ndarray) -> np.ndarray:
         """``w = max(δ, κ·G_σ ∗ δ)``, the blur at quarter resolution (σ is tens of pixels; the result is smooth).
 
-        ``coarse``: δ already averaged over the coarse grid's blocks (``INTER_AREA``), when the caller has it.
+        The OpenCV formulation: the reference of the compiled spreading in :func:`twin._kernels.optics`,
+        and the path for frame sizes that the coarse grid does not divide.
         """
         cfg = self.cfg
         if cfg.spread_mm <= 0 or cfg.spread_gain <= 0:
             return delta.copy()
         f = self.SPREAD_FACTOR
-        small = coarse if coarse is not None and coarse.size else cv2.resize(
-            delta, (cfg.width_px // f, cfg.height_px // f), interpolation=cv2.INTER_AREA)
-        small = cv2.GaussianBlur(small, (0, 0), sigmaX=cfg.spread_mm / cfg.pixel_x_mm / f,
-                                 sigmaY=cfg.spread_mm / cfg.pixel_y_mm / f, borderType=cv2.BORDER_REPLICATE)
-        small = cv2.multiply(small, float(cfg.spread_gain))
-        if coarse is not None and coarse.size and f == 4:  # one compiled pass for the upsampling and max(δ, ·)
-            w = np.empty_like(delta)
-            _kernels.spread_max(delta, small, w)
-            return w
+        small = self._blurred_coarse(
+            cv2.resize(delta, (cfg.width_px // f, cfg.height_px // f), interpolation=cv2.INTER_AREA))
         return cv2.max(delta, cv2.resize(small, (cfg.width_px, cfg.height_px), interpolation=cv2.INTER_LINEAR))
 
     def _luminance(self, w: np.ndarray, noise: np.ndarray | None) -> np.ndarray:
@@ -284,7 +285,7 @@ class TactileSensor:
     def luminance_images(self, w: np.ndarray, noise: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """``(raw_gray, diff)`` uint8 from :meth:`_luminance` with OpenCV calls.
 
-        The reference implementation of the compiled :func:`twin._kernels.luminance` (tests compare the
+        The reference implementation of the compiled shading in :func:`twin._kernels.optics` (tests compare the
         two) and the path used with markers.
         """
         raw_gray = cv2.convertScaleAbs(cv2.max(self._luminance(w, noise), 0.0))  # saturating cast: the camera clips
@@ -327,21 +328,23 @@ class TactileSensor:
         b = (t[:2] - np.asarray(heightmap.origin_mm)) / res - A @ np.array([cu, cv_])
         # gel plane depth z_P at pixel (u, v) = t_z + R20·(u − cu)·px + R21·(v − cv)·py
         pu, pv = float(R[2, 0]) * px, float(R[2, 1]) * py
-        delta = np.zeros((cfg.height_px, cfg.width_px), np.float32)
+        H, W = cfg.height_px, cfg.width_px
+        delta = np.zeros((H, W), np.float32)
         f = self.SPREAD_FACTOR
-        exact = cfg.height_px % f == 0 and cfg.width_px % f == 0  # block means are INTER_AREA only then
-        coarse = np.zeros((cfg.height_px // f, cfg.width_px // f) if exact else (0, 0), np.float32)
+        # the compiled spreading needs the coarse grid to divide the frame (block means = INTER_AREA only then)
+        compiled = H % f == 0 and W % f == 0 and cfg.spread_mm > 0 and cfg.spread_gain > 0
+        coarse = np.zeros((H // f, W // f) if compiled else (0, 0), np.float32)
+        tspan = np.empty((-(-H // _kernels.TILE), 2), np.int64)
         total = _kernels.penetration(heightmap.elevation_mm, heightmap.block_max,
                                      float(A[0, 0]), float(A[0, 1]), float(b[0]), float(A[1, 0]), float(A[1, 1]),
-                                     float(b[1]), float(t[2]) - pu * cu - pv * cv_, pu, pv, delta, coarse)
-        w = self._spread(delta, coarse)
+                                     float(b[1]), float(t[2]) - pu * cu - pv * cv_, pu, pv, delta, coarse, tspan)
+        small = self._blurred_coarse(coarse) if compiled else np.zeros((0, 0), np.float32)
+        wpre = np.zeros((0, 0), np.float32) if compiled else self._spread(delta)
         # shear: tilt of the gel plane relative to the plate, as a gradient of depth (dimensionless);
         # tangential displacement s = ζ·w·tilt (mm): deeper points move further; w(x − s) ≈ w − s·∇w
         tilt = (float(R[2, 0]), float(R[2, 1]))
-        if cfg.shear_gain > 0 and math.hypot(*tilt) > 1e-6:
-            sheared = np.empty_like(w)
-            _kernels.shear(w, tilt[0] * cfg.shear_gain / (8 * px), tilt[1] * cfg.shear_gain / (8 * py), sheared)
-            w = sheared
+        if not (cfg.shear_gain > 0 and math.hypot(*tilt) > 1e-6):
+            tilt = (0.0, 0.0)
         if noise_window is None:
             k = int(rng.integers(self.NOISE_BANKS))
             oy, ox = (int(v) for v in rng.integers(self.NOISE_PAD, size=2))
@@ -351,13 +354,17 @@ class TactileSensor:
                 raise ValueError(f"noise_window={noise_window}: allowed bank < {self.NOISE_BANKS}, offsets < "
                                  f"{self.NOISE_PAD}")
         noise = self.noise_bank_gray[k]
-        if self.marker_dim is None:  # one compiled pass (markers multiply the shading: the OpenCV path below)
-            raw_gray, diff, hist = np.empty(w.shape, np.uint8), np.empty(w.shape, np.uint8), np.empty(256, np.int64)
-            lx, ly, lz = (float(v) for v in self.light_gray)
-            _kernels.luminance(w, 1.0 / (8 * px), 1.0 / (8 * py), lx, ly, lz, float(cfg.indent_gain_per_mm),
-                               self.background_gray_minus_lz, noise, oy, ox, raw_gray, diff, hist)
-        else:
-            raw_gray, diff = self.luminance_images(w, noise[oy:oy + cfg.height_px, ox:ox + cfg.width_px])
+        w = np.empty((H, W), np.float32)
+        shade = self.marker_dim is None  # markers multiply the shading: the OpenCV path below
+        raw_gray, diff = (np.empty((H, W) if shade else (0, 0), np.uint8) for _ in range(2))
+        hist = np.empty(256, np.int64)
+        lx, ly, lz = (float(v) for v in self.light_gray)
+        _kernels.optics(delta, tspan, small, wpre, tilt[0] * cfg.shear_gain / (8 * px),
+                        tilt[1] * cfg.shear_gain / (8 * py), 1.0 / (8 * px), 1.0 / (8 * py), lx, ly, lz,
+                        float(cfg.indent_gain_per_mm), self.background_gray_minus_lz, noise, oy, ox,
+                        w, raw_gray, diff, hist)
+        if not shade:
+            raw_gray, diff = self.luminance_images(w, noise[oy:oy + H, ox:ox + W])
             hist = None
         image = contrast_map(diff, cfg.contrast_low_pct, cfg.contrast_high_pct, cfg.contrast_min_range, hist=hist)
         raw_rgb = None

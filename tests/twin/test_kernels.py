@@ -86,9 +86,10 @@ def test_penetration_skips_only_tiles_that_cannot_touch():
         elev[i, j] = 1.0
         out = np.zeros((64, 96), np.float32)
         coarse = np.zeros((16, 24), np.float32)
+        tspan = np.empty((8, 2), np.int64)
         a00, a01, a10, a11 = 1.03, 0.11, -0.09, 0.97
         total = _kernels.penetration(elev, _kernels.block_max(elev), a00, a01, j - 50.0, a10, a11, i - 30.0,
-                                     -0.5, 0.0, 0.0, out, coarse)
+                                     -0.5, 0.0, 0.0, out, coarse, tspan)
         vv, uu = np.mgrid[0:64, 0:96].astype(np.float64)
         ref = ndimage.map_coordinates(elev.astype(np.float64), [a10 * uu + a11 * vv + i - 30.0,
                                                                 a00 * uu + a01 * vv + j - 50.0],
@@ -99,22 +100,104 @@ def test_penetration_skips_only_tiles_that_cannot_touch():
         assert total == pytest.approx(ref.sum(), rel=1e-6)
         np.testing.assert_allclose(coarse, cv2.resize(ref.astype(np.float32), (24, 16), interpolation=cv2.INTER_AREA),
                                    atol=1e-6)
+        # the tile spans cover every touching pixel, and only tile rows that touch have one
+        for t in range(8):
+            cols = np.nonzero((out[8 * t:8 * t + 8] > 0).any(axis=0))[0]
+            if cols.size:
+                assert tspan[t, 0] <= cols[0] and cols[-1] < tspan[t, 1] and tspan[t, 1] - tspan[t, 0] <= 32
+            else:
+                assert tspan[t, 0] >= tspan[t, 1] or not (ref[8 * t:8 * t + 8] > 0).any()
 
 
-def test_luminance_histogram_counts_the_difference_image(en01, sensor, location):
+def _upsample4(small):
+    """``cv2.resize(small, 4×, INTER_LINEAR)`` in float32 numpy, in the kernel's order of operations."""
+    h4, w4 = small.shape
+    f32 = np.float32
+    y = (np.arange(4 * h4) + 0.5) / 4 - 0.5
+    i0 = np.floor(y).astype(int)
+    fy = (y - i0).astype(f32)
+    fy[i0 < 0], i0[i0 < 0] = 0, 0
+    i1 = np.minimum(i0 + 1, h4 - 1)
+    tmp = small[i0] + (small[i1] - small[i0]) * fy[:, None]
+    j = np.arange(w4)
+    t, tm, tp = tmp, tmp[:, np.maximum(j - 1, 0)], tmp[:, np.minimum(j + 1, w4 - 1)]
+    a, b, c, d = f32(0.375), f32(0.625), f32(0.125), f32(0.875)
+    return np.stack([a * tm + b * t, c * tm + d * t, d * t + c * tp, b * t + a * tp], axis=2).reshape(4 * h4, 4 * w4)
+
+
+def _optics(sensor, frame, T, full):
+    """Re-run the fused optics kernel for ``frame``; ``full``: spreading given as a whole map, every pixel shaded."""
+    cfg = sensor.cfg
+    H, W = frame.depth_mm.shape
+    delta = frame.penetration_mm
+    coarse = cv2.resize(delta, (W // 4, H // 4), interpolation=cv2.INTER_AREA)
+    small = sensor._blurred_coarse(coarse)
+    tspan = np.empty((H // 8, 2), np.int64)
+    for t in range(H // 8):  # the tiles that hold touching pixels
+        cols = np.nonzero((delta[8 * t:8 * t + 8] > 0).any(axis=0))[0]
+        tspan[t] = (cols[0] // 8 * 8, min(cols[-1] // 8 * 8 + 8, W)) if cols.size else (W, 0)
+    up = _upsample4(small)
+    wpre = np.maximum(delta, up) if full else np.zeros((0, 0), np.float32)
+    k, oy, ox = frame.noise_window
+    w, raw, diff = np.empty((H, W), np.float32), np.empty((H, W), np.uint8), np.empty((H, W), np.uint8)
+    hist = np.empty(256, np.int64)
+    lx, ly, lz = (float(v) for v in sensor.light_gray)
+    px, py = cfg.pixel_x_mm, cfg.pixel_y_mm
+    _kernels.optics(delta, tspan, small, wpre, T[2, 0] * cfg.shear_gain / (8 * px), T[2, 1] * cfg.shear_gain / (8 * py),
+                    1 / (8 * px), 1 / (8 * py), lx, ly, lz, cfg.indent_gain_per_mm, sensor.background_gray_minus_lz,
+                    sensor.noise_bank_gray[k], oy, ox, w, raw, diff, hist)
+    return w, raw, diff, hist, up
+
+
+@pytest.mark.parametrize("shear", [0.0, 0.02])
+def test_optics_spans_are_exact_at_sharp_isolated_contacts(sensor, shear):
+    """Isolated steep patches (no spreading), some at the frame's borders: skipping changes nothing."""
+    H, W = 400, 700
+    rng = np.random.default_rng(5)
+    lx, ly, lz = (float(v) for v in sensor.light_gray)
+    px, py = sensor.cfg.pixel_x_mm, sensor.cfg.pixel_y_mm
+    for v0, u0 in [(0, 0), (390, 690), (0, 350), (200, 0), (123, 457), (37, 691)]:
+        delta = np.zeros((H, W), np.float32)
+        delta[v0:v0 + 10, u0:u0 + 9] = rng.uniform(0.05, 0.1, (10, 9)).astype(np.float32)[:H - v0, :W - u0]
+        tspan = np.empty((H // 8, 2), np.int64)
+        for t in range(H // 8):  # as tight as allowed: exactly the columns where δ > 0
+            cols = np.nonzero((delta[8 * t:8 * t + 8] > 0).any(axis=0))[0]
+            tspan[t] = (cols[0], cols[-1] + 1) if cols.size else (W, 0)
+        out = []
+        for wpre in (np.zeros((0, 0), np.float32), delta):  # spans, then every pixel
+            w, raw, diff = np.empty((H, W), np.float32), np.empty((H, W), np.uint8), np.empty((H, W), np.uint8)
+            hist = np.empty(256, np.int64)
+            _kernels.optics(delta, tspan, np.zeros((H // 4, W // 4), np.float32), wpre, shear, -shear,
+                            1 / (8 * px), 1 / (8 * py), lx, ly, lz, sensor.cfg.indent_gain_per_mm,
+                            sensor.background_gray_minus_lz, sensor.noise_bank_gray[0], 3, 4, w, raw, diff, hist)
+            out.append((w, raw, diff, hist))
+        for a, b in zip(*out, strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert (out[0][2] > 30).sum() >= 20  # the patch and its edges show
+
+
+@pytest.mark.parametrize("tilted", [False, True])
+def test_optics_computes_only_where_it_matters_without_changing_a_pixel(en01, sensor, location, tilted):
+    """The fused kernel skips the columns where its inputs are zero; doing every pixel gives the same bits."""
     _, hm = en01
     _, _, ideal = location
-    f = sensor.render(hm, pose(ideal, roll=1.0), np.random.default_rng(1))
-    H, W = f.depth_mm.shape
-    raw, diff, hist = np.empty((H, W), np.uint8), np.empty((H, W), np.uint8), np.empty(256, np.int64)
-    lx, ly, lz = (float(v) for v in sensor.light_gray)
-    k, oy, ox = f.noise_window
-    _kernels.luminance(f.depth_mm, 1 / (8 * sensor.cfg.pixel_x_mm), 1 / (8 * sensor.cfg.pixel_y_mm), lx, ly, lz,
-                       sensor.cfg.indent_gain_per_mm, sensor.background_gray_minus_lz, sensor.noise_bank_gray[k],
-                       oy, ox, raw, diff, hist)
-    np.testing.assert_array_equal(raw, f.raw_gray)
+    T = pose(ideal, roll=0.3, pitch=-0.2) if tilted else ideal
+    f = sensor.render(hm, T, np.random.default_rng(1))
+    w, raw, diff, hist, up = _optics(sensor, f, T, full=False)
+    w_all, raw_all, diff_all, hist_all, _ = _optics(sensor, f, T, full=True)
+    zero_cols = (w == 0).all(axis=0).sum()
+    assert (w == 0).mean() > 0.2 and (f.penetration_mm > 0).mean() < 0.1  # a sparse frame: skipping pays
+    np.testing.assert_array_equal(w, w_all)
+    np.testing.assert_array_equal(raw, raw_all)
+    np.testing.assert_array_equal(diff, diff_all)
+    np.testing.assert_array_equal(hist, hist_all)
     np.testing.assert_array_equal(hist, np.bincount(diff.ravel(), minlength=256))
-    assert hist.sum() == H * W and diff.max() > 100  # the dots stand out of the reference frame
+    assert diff.max() > 100  # the dots stand out of the reference frame
+    if not tilted:  # w = max(δ, up₄(small)), up₄ OpenCV's INTER_LINEAR (to its rounding)
+        small = sensor._blurred_coarse(cv2.resize(f.penetration_mm, (175, 100), interpolation=cv2.INTER_AREA))
+        np.testing.assert_allclose(up, cv2.resize(small, (700, 400), interpolation=cv2.INTER_LINEAR), rtol=2e-6,
+                                   atol=1e-9)
+        assert zero_cols > 0 and (w > f.penetration_mm).mean() > 0.3  # the skirts spread beyond the contacts
 
 
 @pytest.mark.parametrize("case", ["noisy", "flat", "two_levels", "dark_with_bright_dots"])

@@ -54,21 +54,24 @@ def _sample(elev, x, y):  # pragma: no cover - compiled
 
 
 @njit(**_JIT)
-def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, tspan):  # pragma: no cover
-    """Rigid penetration ``δ = max(0, z_P + e)`` of the undeformed gel plane; returns ``Σ δ`` (mm).
+def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, tspan, tiles):  # pragma: no cover
+    """Rigid penetration ``δ = max(0, z_P + e)`` of the undeformed gel plane; returns ``(Σ δ (mm), n)``.
 
     Pixel (u, v) samples the height map ``elev`` bilinearly at column ``a00·u + a01·v + b0`` and row
     ``a10·u + a11·v + b1`` (zero outside, like ``cv2.warpAffine`` with a constant border); the gel
     plane's depth is ``p0 + pu·u + pv·v``. ``bmax``: :func:`block_max` of ``elev``; ``out`` must
-    arrive filled with zeros (only tiles that can touch the plate are written). ``coarse`` (zeroed,
-    shape ``(H // f, W // f)`` for an integer factor f dividing H and W, or (0, 0) for none)
-    receives the mean of δ over f × f blocks: ``cv2.resize(δ, INTER_AREA)``, at no extra pass.
-    ``tspan`` (shape ``(⌈H / 8⌉, 2)``) receives, per row of 8 × 8 tiles, the columns ``[lo, hi)``
-    spanned by the tiles written (``(W, 0)`` for none): δ is zero outside them.
+    arrive filled with zeros (only tiles that can touch the plate are written). ``coarse`` (shape
+    ``(H // f, W // f)`` for an integer factor f dividing H and W, or (0, 0) for none) receives the
+    mean of δ over f × f blocks: ``cv2.resize(δ, INTER_AREA)``, at no extra pass. ``tspan`` (shape
+    ``(⌈H / 8⌉, 2)``) receives, per row of 8 × 8 tiles, the columns ``[lo, hi)`` spanned by the
+    tiles written (``(W, 0)`` for none): δ is zero outside them; ``tiles`` (``(≥ number of tiles,
+    2)``) the ``(row, column)`` origins of the n tiles written.
     """
     H, W = out.shape
     f = H // coarse.shape[0] if coarse.shape[0] > 0 else 0
     total = 0.0
+    n = 0
+    coarse[:] = 0.0
     tspan[:, 0] = W
     tspan[:, 1] = 0
     S = 2 * TILE  # super-tiles first: most of a frame is far from any dot
@@ -90,9 +93,36 @@ def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse,
                     t = tv // TILE
                     tspan[t, 0] = min(tspan[t, 0], tu)
                     tspan[t, 1] = max(tspan[t, 1], u1)
+                    tiles[n, 0], tiles[n, 1] = tv, tu
+                    n += 1
     if f:
         coarse /= f * f
-    return total
+    return total, n
+
+
+@njit(**_JIT)
+def take_tiles(delta, tiles, n, values):  # pragma: no cover - compiled
+    """Copy the n tiles of ``delta`` at ``tiles`` into ``values`` (``(n, 8, 8)``, zero-padded) and zero them there."""
+    H, W = delta.shape
+    for k in range(n):
+        tv, tu = tiles[k, 0], tiles[k, 1]
+        values[k] = 0.0
+        for v in range(tv, min(tv + TILE, H)):
+            for u in range(tu, min(tu + TILE, W)):
+                values[k, v - tv, u - tu] = delta[v, u]
+                delta[v, u] = 0.0
+
+
+@njit(**_JIT)
+def put_tiles(tiles, values, out):  # pragma: no cover - compiled
+    """The inverse of :func:`take_tiles`: write the tiles into ``out`` (zero elsewhere)."""
+    H, W = out.shape
+    out[:] = 0.0
+    for k in range(tiles.shape[0]):
+        tv, tu = tiles[k, 0], tiles[k, 1]
+        for v in range(tv, min(tv + TILE, H)):
+            for u in range(tu, min(tu + TILE, W)):
+                out[v, u] = values[k, v - tv, u - tu]
 
 
 @njit(**_JIT)

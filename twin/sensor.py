@@ -146,7 +146,9 @@ class TactileFrame:
         raw_gray: ``(H, W)`` uint8 luminance camera image (what the paper's image is computed from).
         image: ``(H, W)`` uint8, the paper's contrast-mapped single-channel image.
         force_n: normal contact force (N).
-        penetration_mm: ``(H, W)`` float32 rigid penetration δ (mm) before spreading.
+        penetration_tiles: the rigid penetration δ before spreading, sparse: ``(origins, values, (H, W))``
+            with the ``(row, column)`` origins of the 8 × 8 tiles where it may be non-zero and their
+            values (``(n, 8, 8)`` float32, mm); :attr:`penetration_mm` is the full map.
         noise_window: ``(bank, row, col)`` of the camera-noise window used (to re-render the frame).
     """
 
@@ -155,8 +157,16 @@ class TactileFrame:
     raw_gray: np.ndarray
     image: np.ndarray
     force_n: float
-    penetration_mm: np.ndarray
+    penetration_tiles: tuple[np.ndarray, np.ndarray, tuple[int, int]]
     noise_window: tuple[int, int, int] = (0, 0, 0)
+
+    @property
+    def penetration_mm(self) -> np.ndarray:
+        """``(H, W)`` float32 rigid penetration δ (mm) before spreading."""
+        origins, values, shape = self.penetration_tiles
+        out = np.empty(shape, np.float32)
+        _kernels.put_tiles(origins, values, out)
+        return out
 
 
 def contrast_map(gray: np.ndarray, low_pct: float = 2.0, high_pct: float = 98.0, min_range: float = 1.0,
@@ -217,6 +227,8 @@ class TactileSensor:
         self.light_gray = self.light_gray.sum(axis=0)  # one effective light for the luminance
         self.background_gray = np.ascontiguousarray(self.background @ lum)  # (H, W)
         self.background_gray_minus_lz = np.ascontiguousarray(self.background_gray - np.float32(self.light_gray[2]))
+        self._light_gray = tuple(float(v) for v in self.light_gray)
+        self._indent_gain = float(cfg.indent_gain_per_mm)
         self.xs_full = np.ascontiguousarray(np.broadcast_to(self.xs, (H, W)))
         self.ys_full = np.ascontiguousarray(np.broadcast_to(self.ys, (H, W)))
         self.marker_dim = None if self.marker_mask is None else (1.0 - 0.7 * self.marker_mask)
@@ -227,6 +239,18 @@ class TactileSensor:
         self.noise_bank_gray = np.ascontiguousarray(self.noise_bank @ lum)
         zero = np.zeros((H, W), np.float32)
         self.reference_gray = self._luminance(zero, None)  # noise-free, no contact
+        # per-frame scratch (a sensor renders one frame at a time): δ is kept zero between frames (the
+        # tiles a frame writes are moved out into the frame), so no frame pays for clearing 280 k pixels
+        f = self.SPREAD_FACTOR
+        self._compiled = H % f == 0 and W % f == 0 and cfg.spread_mm > 0 and cfg.spread_gain > 0
+        self._delta = np.zeros((H, W), np.float32)
+        self._coarse = np.zeros((H // f, W // f) if self._compiled else (0, 0), np.float32)
+        self._tspan = np.empty((-(-H // _kernels.TILE), 2), np.int64)
+        self._tiles = np.empty((-(-H // _kernels.TILE) * -(-W // _kernels.TILE), 2), np.int64)
+        self._diff = np.empty((H, W), np.uint8)
+        self._hist = np.empty(256, np.int64)
+        self._no_small = np.zeros((0, 0), np.float32)
+        self._no_image = np.zeros((0, 0), np.uint8)
 
     def _markers(self) -> np.ndarray:
         cfg = self.cfg
@@ -308,6 +332,40 @@ class TactileSensor:
             img += noise
         return img
 
+    def _kernels(self, heightmap: HeightMap, affine: tuple[float, ...], tilt: tuple[float, float],
+                 window: tuple[int, int, int]) -> tuple:
+        """Penetration, spreading, shear and optics on the scratch δ; ``(Σδ, tiles, values, w, raw_gray, diff, hist)``.
+
+        ``affine``: ``(a00, a01, b0, a10, a11, b1, p0, pu, pv)`` of :func:`twin._kernels.penetration`;
+        ``tilt``: ``(R20, R21)`` of T_PS; ``window``: the noise window. Leaves δ's scratch zero.
+        """
+        cfg = self.cfg
+        H, W = cfg.height_px, cfg.width_px
+        px, py = cfg.pixel_x_mm, cfg.pixel_y_mm
+        delta = self._delta  # zero: see __init__
+        total, n = _kernels.penetration(heightmap.elevation_mm, heightmap.block_max, *affine, delta, self._coarse,
+                                        self._tspan, self._tiles)
+        # the compiled spreading needs the coarse grid to divide the frame (block means = INTER_AREA only then)
+        small = self._blurred_coarse(self._coarse) if self._compiled else self._no_small
+        wpre = self._no_small if self._compiled else self._spread(delta)
+        # shear: tilt of the gel plane relative to the plate, as a gradient of depth (dimensionless);
+        # tangential displacement s = ζ·w·tilt (mm): deeper points move further; w(x − s) ≈ w − s·∇w
+        sx = sy = 0.0
+        if cfg.shear_gain > 0 and math.hypot(*tilt) > 1e-6:
+            sx, sy = tilt[0] * cfg.shear_gain / (8 * px), tilt[1] * cfg.shear_gain / (8 * py)
+        k, oy, ox = window
+        w = np.empty((H, W), np.float32)
+        shade = self.marker_dim is None  # markers multiply the shading: render() takes the OpenCV path
+        raw_gray, diff = (np.empty((H, W), np.uint8), self._diff) if shade else (self._no_image, self._no_image)
+        lx, ly, lz = self._light_gray
+        _kernels.optics(delta, self._tspan, small, wpre, sx, sy, 1.0 / (8 * px), 1.0 / (8 * py), lx, ly, lz,
+                        self._indent_gain, self.background_gray_minus_lz, self.noise_bank_gray[k], oy, ox,
+                        w, raw_gray, diff, self._hist)
+        tiles = self._tiles[:n].copy()
+        values = np.empty((n, _kernels.TILE, _kernels.TILE), np.float32)
+        _kernels.take_tiles(delta, tiles, n, values)  # δ's scratch is zero again
+        return total, tiles, values, w, raw_gray, diff, self._hist
+
     def render(self, heightmap: HeightMap, T_PS: np.ndarray, rng: np.random.Generator | None,
                rgb: bool = False, noise_window: tuple[int, int, int] | None = None) -> TactileFrame:
         """Render the contact of the gel at pose ``T_PS`` (4 × 4, mm) on a plate.
@@ -320,31 +378,6 @@ class TactileSensor:
             noise_window: reuse a frame's ``noise_window`` instead of drawing one (re-rendering).
         """
         cfg = self.cfg
-        R, t = T_PS[:3, :3].astype(np.float64), T_PS[:3, 3].astype(np.float64)
-        px, py, res = cfg.pixel_x_mm, cfg.pixel_y_mm, heightmap.resolution_mm
-        cu, cv_ = (cfg.width_px - 1) / 2, (cfg.height_px - 1) / 2
-        # pixel (u, v) → P (x, y): x = t_x + R00·(u − cu)·px + R01·(v − cv)·py, likewise y; → height-map pixels
-        A = np.array([[R[0, 0] * px, R[0, 1] * py], [R[1, 0] * px, R[1, 1] * py]]) / res
-        b = (t[:2] - np.asarray(heightmap.origin_mm)) / res - A @ np.array([cu, cv_])
-        # gel plane depth z_P at pixel (u, v) = t_z + R20·(u − cu)·px + R21·(v − cv)·py
-        pu, pv = float(R[2, 0]) * px, float(R[2, 1]) * py
-        H, W = cfg.height_px, cfg.width_px
-        delta = np.zeros((H, W), np.float32)
-        f = self.SPREAD_FACTOR
-        # the compiled spreading needs the coarse grid to divide the frame (block means = INTER_AREA only then)
-        compiled = H % f == 0 and W % f == 0 and cfg.spread_mm > 0 and cfg.spread_gain > 0
-        coarse = np.zeros((H // f, W // f) if compiled else (0, 0), np.float32)
-        tspan = np.empty((-(-H // _kernels.TILE), 2), np.int64)
-        total = _kernels.penetration(heightmap.elevation_mm, heightmap.block_max,
-                                     float(A[0, 0]), float(A[0, 1]), float(b[0]), float(A[1, 0]), float(A[1, 1]),
-                                     float(b[1]), float(t[2]) - pu * cu - pv * cv_, pu, pv, delta, coarse, tspan)
-        small = self._blurred_coarse(coarse) if compiled else np.zeros((0, 0), np.float32)
-        wpre = np.zeros((0, 0), np.float32) if compiled else self._spread(delta)
-        # shear: tilt of the gel plane relative to the plate, as a gradient of depth (dimensionless);
-        # tangential displacement s = ζ·w·tilt (mm): deeper points move further; w(x − s) ≈ w − s·∇w
-        tilt = (float(R[2, 0]), float(R[2, 1]))
-        if not (cfg.shear_gain > 0 and math.hypot(*tilt) > 1e-6):
-            tilt = (0.0, 0.0)
         if noise_window is None:
             k = int(rng.integers(self.NOISE_BANKS))
             oy, ox = (int(v) for v in rng.integers(self.NOISE_PAD, size=2))
@@ -353,24 +386,30 @@ class TactileSensor:
             if not (0 <= k < self.NOISE_BANKS and 0 <= oy < self.NOISE_PAD and 0 <= ox < self.NOISE_PAD):
                 raise ValueError(f"noise_window={noise_window}: allowed bank < {self.NOISE_BANKS}, offsets < "
                                  f"{self.NOISE_PAD}")
-        noise = self.noise_bank_gray[k]
-        w = np.empty((H, W), np.float32)
-        shade = self.marker_dim is None  # markers multiply the shading: the OpenCV path below
-        raw_gray, diff = (np.empty((H, W) if shade else (0, 0), np.uint8) for _ in range(2))
-        hist = np.empty(256, np.int64)
-        lx, ly, lz = (float(v) for v in self.light_gray)
-        _kernels.optics(delta, tspan, small, wpre, tilt[0] * cfg.shear_gain / (8 * px),
-                        tilt[1] * cfg.shear_gain / (8 * py), 1.0 / (8 * px), 1.0 / (8 * py), lx, ly, lz,
-                        float(cfg.indent_gain_per_mm), self.background_gray_minus_lz, noise, oy, ox,
-                        w, raw_gray, diff, hist)
-        if not shade:
-            raw_gray, diff = self.luminance_images(w, noise[oy:oy + H, ox:ox + W])
+        (r00, r01, tx), (r10, r11, ty), (r20, r21, tz) = np.asarray(T_PS, np.float64)[:3, (0, 1, 3)].tolist()
+        px, py, res = cfg.pixel_x_mm, cfg.pixel_y_mm, heightmap.resolution_mm
+        H, W = cfg.height_px, cfg.width_px
+        cu, cv_ = (W - 1) / 2, (H - 1) / 2
+        # pixel (u, v) → P (x, y): x = t_x + R00·(u − cu)·px + R01·(v − cv)·py, likewise y; → height-map pixels
+        a00, a01, a10, a11 = r00 * px / res, r01 * py / res, r10 * px / res, r11 * py / res
+        b0 = (tx - heightmap.origin_mm[0]) / res - (a00 * cu + a01 * cv_)
+        b1 = (ty - heightmap.origin_mm[1]) / res - (a10 * cu + a11 * cv_)
+        # gel plane depth z_P at pixel (u, v) = t_z + R20·(u − cu)·px + R21·(v − cv)·py
+        pu, pv = r20 * px, r21 * py
+        try:
+            total, tiles, values, w, raw_gray, diff, hist = self._kernels(
+                heightmap, (a00, a01, b0, a10, a11, b1, tz - pu * cu - pv * cv_, pu, pv), (r20, r21), (k, oy, ox))
+        except BaseException:
+            self._delta[:] = 0.0  # whatever failed, the next frame starts from a clean scratch
+            raise
+        if self.marker_dim is not None:  # markers multiply the shading: the OpenCV formulation
+            raw_gray, diff = self.luminance_images(w, self.noise_bank_gray[k, oy:oy + H, ox:ox + W])
             hist = None
         image = contrast_map(diff, cfg.contrast_low_pct, cfg.contrast_high_pct, cfg.contrast_min_range, hist=hist)
         raw_rgb = None
         if rgb:
-            window = self.noise_bank[k, oy:oy + cfg.height_px, ox:ox + cfg.width_px]
+            window = self.noise_bank[k, oy:oy + H, ox:ox + W]
             raw_rgb = cv2.convertScaleAbs(cv2.max(self._optics(w, window), 0.0))
         force = float(cfg.gel_modulus_mpa / cfg.gel_thickness_mm * total * px * py)
         return TactileFrame(depth_mm=w, raw_rgb=raw_rgb, raw_gray=raw_gray, image=image, force_n=force,
-                            penetration_mm=delta, noise_window=(k, oy, ox))
+                            penetration_tiles=(tiles, values, (H, W)), noise_window=(k, oy, ox))

@@ -86,10 +86,10 @@ def test_penetration_skips_only_tiles_that_cannot_touch():
         elev[i, j] = 1.0
         out = np.zeros((64, 96), np.float32)
         coarse = np.zeros((16, 24), np.float32)
-        tspan = np.empty((8, 2), np.int64)
+        tspan, tiles = np.empty((8, 2), np.int64), np.empty((8 * 12, 2), np.int64)
         a00, a01, a10, a11 = 1.03, 0.11, -0.09, 0.97
-        total = _kernels.penetration(elev, _kernels.block_max(elev), a00, a01, j - 50.0, a10, a11, i - 30.0,
-                                     -0.5, 0.0, 0.0, out, coarse, tspan)
+        total, n = _kernels.penetration(elev, _kernels.block_max(elev), a00, a01, j - 50.0, a10, a11, i - 30.0,
+                                        -0.5, 0.0, 0.0, out, coarse, tspan, tiles)
         vv, uu = np.mgrid[0:64, 0:96].astype(np.float64)
         ref = ndimage.map_coordinates(elev.astype(np.float64), [a10 * uu + a11 * vv + i - 30.0,
                                                                 a00 * uu + a01 * vv + j - 50.0],
@@ -107,6 +107,13 @@ def test_penetration_skips_only_tiles_that_cannot_touch():
                 assert tspan[t, 0] <= cols[0] and cols[-1] < tspan[t, 1] and tspan[t, 1] - tspan[t, 0] <= 32
             else:
                 assert tspan[t, 0] >= tspan[t, 1] or not (ref[8 * t:8 * t + 8] > 0).any()
+        # the tiles written, moved out and back, give the map again; the scratch is left zero
+        assert 0 < n <= 12  # a few tiles around the raised pixel, of 96
+        values = np.empty((n, 8, 8), np.float32)
+        _kernels.take_tiles(out, tiles[:n], n, values)
+        assert not out.any() and values.any()
+        _kernels.put_tiles(tiles[:n], values, out)
+        np.testing.assert_allclose(out, ref, atol=1e-6)
 
 
 def _upsample4(small):

@@ -129,6 +129,31 @@ def test_rendering_is_deterministic_for_a_seed_and_uses_no_global_rng(en01, sens
     assert not np.array_equal(a.raw_gray, c.raw_gray)  # noise differs with the seed
 
 
+def test_frames_do_not_leak_into_each_other_through_the_sensor_scratch(en01, location, monkeypatch):
+    """The sensor keeps δ's scratch between frames: a deep frame, or one that fails halfway, changes nothing after."""
+    import twin.sensor
+
+    _, hm = en01
+    _, _, ideal = location
+    s = TactileSensor()
+    first = s.render(hm, ideal, None, noise_window=(1, 2, 3))
+    deep = s.render(hm, pose(ideal, ddepth=0.15 - ideal[2, 3]), None, noise_window=(1, 2, 3))
+    assert (deep.penetration_mm > 0.1).all()  # every pixel of the scratch was written
+
+    def fail(*args):
+        raise RuntimeError("injected")
+
+    with monkeypatch.context() as m:  # fails after the penetration wrote into the scratch
+        m.setattr(twin.sensor._kernels, "optics", fail)
+        with pytest.raises(RuntimeError, match="injected"):
+            s.render(hm, pose(ideal, ddepth=0.15 - ideal[2, 3]), None, noise_window=(1, 2, 3))
+    assert not s._delta.any()
+    again = s.render(hm, ideal, None, noise_window=(1, 2, 3))
+    for name in ("image", "raw_gray", "depth_mm", "penetration_mm"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
+    assert again.force_n == first.force_n and 0.1 < first.force_n < deep.force_n
+
+
 def test_rgb_image_and_markers(en01, location):
     _, hm = en01
     _, _, ideal = location

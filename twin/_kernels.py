@@ -158,19 +158,28 @@ def _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1):  # pra
 
 @njit(**_JIT)
 def _tile(elev, reach, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f, tu, tv, u1, v1):  # pragma: no cover
-    """One tile of :func:`penetration` that may touch the plate (``reach``: its :func:`_reach`); returns its Σ δ."""
+    """One tile of :func:`penetration` that may touch the plate (``reach``: its :func:`_reach`); returns its Σ δ.
+
+    Arrays are indexed flat with unsigned indices (all ≥ 0 here) and no row views are made: numba
+    then has no negative-index handling and no reference counting in the pixel loop.
+    """
     hh, hw = elev.shape
+    W = out.shape[1]
     total = 0.0
     _, emax, xmin, xmax, ymin, ymax = reach
     inside = xmin >= 0.0 and ymin >= 0.0 and xmax < hw - 1 and ymax < hh - 1
+    ef, of = elev.reshape(-1), out.reshape(-1)
+    one, hwu, hwu1 = np.uint64(1), np.uint64(hw), np.uint64(hw + 1)
+    cw = coarse.shape[1]
+    cf = coarse.reshape(-1)
     for v in range(tv, v1):
         cx = a01 * v + b0
         cy = a11 * v + b1
         pl = p0 + pv * v
-        o = out[v]
+        row = np.uint64(v * W)
         if emax == 0.0:  # flat base under the whole tile: the gel meets it along its plane
             for u in range(tu, u1):
-                o[u] = max(pl + pu * u, 0.0)
+                of[row + np.uint64(u)] = max(pl + pu * u, 0.0)
         elif inside:  # the whole footprint is inside the height map: no border tests
             for u in range(tu, u1):
                 x = cx + a00 * u
@@ -179,24 +188,27 @@ def _tile(elev, reach, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f, t
                 i = int(y)
                 fx = x - j
                 fy = y - i
-                e = ((elev[i, j] * (1.0 - fx) + elev[i, j + 1] * fx) * (1.0 - fy)
-                     + (elev[i + 1, j] * (1.0 - fx) + elev[i + 1, j + 1] * fx) * fy)
-                o[u] = max(pl + pu * u + e, 0.0)
+                k = np.uint64(i * hw + j)
+                e = ((ef[k] * (1.0 - fx) + ef[k + one] * fx) * (1.0 - fy)
+                     + (ef[k + hwu] * (1.0 - fx) + ef[k + hwu1] * fx) * fy)
+                of[row + np.uint64(u)] = max(pl + pu * u + e, 0.0)
         else:
             for u in range(tu, u1):
-                o[u] = max(pl + pu * u + _sample(elev, cx + a00 * u, cy + a10 * u), 0.0)
+                of[row + np.uint64(u)] = max(pl + pu * u + _sample(elev, cx + a00 * u, cy + a10 * u), 0.0)
+        r0 = row + np.uint64(tu)
         if f == 4 and u1 - tu == 8:  # the common case, unrolled (the same sums in the same order)
-            c0s = 0.0 + o[tu] + o[tu + 1] + o[tu + 2] + o[tu + 3]
-            c1s = 0.0 + o[tu + 4] + o[tu + 5] + o[tu + 6] + o[tu + 7]
-            coarse[v // 4, tu // 4] += c0s
-            coarse[v // 4, tu // 4 + 1] += c1s
+            c0s = 0.0 + of[r0] + of[r0 + one] + of[r0 + np.uint64(2)] + of[r0 + np.uint64(3)]
+            c1s = 0.0 + of[r0 + np.uint64(4)] + of[r0 + np.uint64(5)] + of[r0 + np.uint64(6)] + of[r0 + np.uint64(7)]
+            c = np.uint64((v >> 2) * cw + (tu >> 2))
+            cf[c] += c0s
+            cf[c + one] += c1s
             total += c0s + c1s
             continue
         rs = 0.0
         for c0 in range(tu, u1, max(f, 1)):
             cs = 0.0
             for u in range(c0, min(c0 + max(f, 1), u1)):
-                cs += o[u]
+                cs += of[row + np.uint64(u)]
             rs += cs
             if f:
                 coarse[v // f, c0 // f] += cs

@@ -25,19 +25,12 @@ from plates.heightmap import block_max  # noqa: F401  (the block maxima penetrat
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy", "boundscheck": False}
 TILE = 8
+U = np.uint64  # flat, unsigned indices: see the row stages below
 
 
 @njit(**_JIT)
-def _sample(elev, x, y):  # pragma: no cover - compiled
-    """Bilinear sample of ``elev`` at column ``x``, row ``y``; zero beyond the border."""
-    hh, hw = elev.shape
-    if x >= 0.0 and y >= 0.0 and x < hw - 1 and y < hh - 1:  # inside: truncation is floor
-        j0 = int(x)
-        i0 = int(y)
-        fx = x - j0
-        fy = y - i0
-        return ((elev[i0, j0] * (1.0 - fx) + elev[i0, j0 + 1] * fx) * (1.0 - fy)
-                + (elev[i0 + 1, j0] * (1.0 - fx) + elev[i0 + 1, j0 + 1] * fx) * fy)
+def _sample(ef, hh, hw, x, y):  # pragma: no cover - compiled
+    """Bilinear sample of the ``hh × hw`` map ``ef`` (flat) at column ``x``, row ``y``; zero beyond the border."""
     x0 = math.floor(x)
     y0 = math.floor(y)
     fx = x - x0
@@ -46,10 +39,10 @@ def _sample(elev, x, y):  # pragma: no cover - compiled
     j0 = int(x0)
     if i0 < -1 or i0 >= hh or j0 < -1 or j0 >= hw:
         return 0.0
-    e00 = elev[i0, j0] if (i0 >= 0 and j0 >= 0) else 0.0
-    e01 = elev[i0, j0 + 1] if (i0 >= 0 and j0 + 1 < hw) else 0.0
-    e10 = elev[i0 + 1, j0] if (i0 + 1 < hh and j0 >= 0) else 0.0
-    e11 = elev[i0 + 1, j0 + 1] if (i0 + 1 < hh and j0 + 1 < hw) else 0.0
+    e00 = ef[i0 * hw + j0] if (i0 >= 0 and j0 >= 0) else 0.0
+    e01 = ef[i0 * hw + j0 + 1] if (i0 >= 0 and j0 + 1 < hw) else 0.0
+    e10 = ef[(i0 + 1) * hw + j0] if (i0 + 1 < hh and j0 >= 0) else 0.0
+    e11 = ef[(i0 + 1) * hw + j0 + 1] if (i0 + 1 < hh and j0 + 1 < hw) else 0.0
     return (e00 * (1.0 - fx) + e01 * fx) * (1.0 - fy) + (e10 * (1.0 - fx) + e11 * fx) * fy
 
 
@@ -72,6 +65,11 @@ def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse,
     total = 0.0
     n = 0
     coarse[:] = 0.0
+    hh, hw = elev.shape
+    nbh, nbw = bmax.shape
+    # flat views made once: the per-tile helpers then take no array views (no reference counting)
+    ef, bf, of, cf = elev.reshape(-1), bmax.reshape(-1), out.reshape(-1), coarse.reshape(-1)
+    cw = coarse.shape[1]
     tspan[:, 0] = W
     tspan[:, 1] = 0
     S = 2 * TILE  # super-tiles first: most of a frame is far from any dot
@@ -79,16 +77,16 @@ def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse,
         sv1 = min(sv + S, H)
         for su in range(0, W, S):
             su1 = min(su + S, W)
-            if _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, su, sv, su1, sv1)[0] <= 0.0:
+            if _reach(bf, nbh, nbw, a00, a01, b0, a10, a11, b1, p0, pu, pv, su, sv, su1, sv1)[0] <= 0.0:
                 continue
             for tv in range(sv, sv1, TILE):
                 v1 = min(tv + TILE, H)
                 for tu in range(su, su1, TILE):
                     u1 = min(tu + TILE, W)
-                    reach = _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1)
+                    reach = _reach(bf, nbh, nbw, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1)
                     if reach[0] <= 0.0:  # ``out`` arrives zeroed
                         continue
-                    total += _tile(elev, reach, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f,
+                    total += _tile(ef, hh, hw, reach, a00, a01, b0, a10, a11, b1, p0, pu, pv, of, W, cf, cw, f,
                                    tu, tv, u1, v1)
                     t = tv // TILE
                     tspan[t, 0] = min(tspan[t, 0], tu)
@@ -104,13 +102,15 @@ def penetration(elev, bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse,
 def take_tiles(delta, tiles, n, values):  # pragma: no cover - compiled
     """Copy the n tiles of ``delta`` at ``tiles`` into ``values`` (``(n, 8, 8)``, zero-padded) and zero them there."""
     H, W = delta.shape
+    df, vf = delta.reshape(-1), values.reshape(-1)
+    vf[:] = 0.0
     for k in range(n):
         tv, tu = tiles[k, 0], tiles[k, 1]
-        values[k] = 0.0
         for v in range(tv, min(tv + TILE, H)):
-            for u in range(tu, min(tu + TILE, W)):
-                values[k, v - tv, u - tu] = delta[v, u]
-                delta[v, u] = 0.0
+            o, t = U(v * W + tu), U((k * TILE + v - tv) * TILE)
+            for u in range(min(TILE, W - tu)):
+                vf[t + U(u)] = df[o + U(u)]
+                df[o + U(u)] = 0.0
 
 
 @njit(**_JIT)
@@ -125,14 +125,14 @@ def put_tiles(tiles, values, out):  # pragma: no cover - compiled
                 out[v, u] = values[k, v - tv, u - tu]
 
 
-@njit(**_JIT)
-def _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1):  # pragma: no cover - compiled
+@njit(inline='always', **_JIT)
+def _reach(bf, nbh, nbw, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1):  # pragma: no cover - compiled
     """Bound on δ over the pixels [tu, u1) × [tv, v1); ≤ 0 means none of them can touch the plate.
 
     The bound: the highest elevation under their footprint (± 1 px: the bilinear neighbours) plus the
-    deepest gel-plane point. Returns ``(bound, emax, xmin, xmax, ymin, ymax)`` (footprint in height-map pixels).
+    deepest gel-plane point. ``bf``: the block maxima (``nbh × nbw``), flat. Returns ``(bound, emax, xmin, xmax,
+    ymin, ymax)`` (footprint in height-map pixels).
     """
-    nbh, nbw = bmax.shape
     # footprint of the corners in the height map (the map is affine), and the deepest gel-plane point
     xmin = xmax = a00 * tu + a01 * tv + b0
     ymin = ymax = a10 * tu + a11 * tv + b1
@@ -152,34 +152,30 @@ def _reach(bmax, a00, a01, b0, a10, a11, b1, p0, pu, pv, tu, tv, u1, v1):  # pra
     emax = 0.0
     for i in range(i0, i1 + 1):
         for j in range(j0, j1 + 1):
-            emax = max(emax, bmax[i, j])
+            emax = max(emax, bf[U(i * nbw + j)])
     return pmax + emax, emax, xmin, xmax, ymin, ymax
 
 
-@njit(**_JIT)
-def _tile(elev, reach, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f, tu, tv, u1, v1):  # pragma: no cover
+@njit(inline='always', **_JIT)
+def _tile(ef, hh, hw, reach, a00, a01, b0, a10, a11, b1, p0, pu, pv, of, W, cf, cw, f,
+          tu, tv, u1, v1):  # pragma: no cover - compiled
     """One tile of :func:`penetration` that may touch the plate (``reach``: its :func:`_reach`); returns its Σ δ.
 
-    Arrays are indexed flat with unsigned indices (all ≥ 0 here) and no row views are made: numba
-    then has no negative-index handling and no reference counting in the pixel loop.
+    ``ef``: the height map (``hh × hw``), ``of``: δ (rows of ``W``), ``cf``: the coarse grid (rows of
+    ``cw``), all flat; indices are unsigned (all ≥ 0 here), so numba has no negative-index handling.
     """
-    hh, hw = elev.shape
-    W = out.shape[1]
     total = 0.0
     _, emax, xmin, xmax, ymin, ymax = reach
     inside = xmin >= 0.0 and ymin >= 0.0 and xmax < hw - 1 and ymax < hh - 1
-    ef, of = elev.reshape(-1), out.reshape(-1)
-    one, hwu, hwu1 = np.uint64(1), np.uint64(hw), np.uint64(hw + 1)
-    cw = coarse.shape[1]
-    cf = coarse.reshape(-1)
+    one, hwu, hwu1 = U(1), U(hw), U(hw + 1)
     for v in range(tv, v1):
         cx = a01 * v + b0
         cy = a11 * v + b1
         pl = p0 + pv * v
-        row = np.uint64(v * W)
+        row = U(v * W)
         if emax == 0.0:  # flat base under the whole tile: the gel meets it along its plane
             for u in range(tu, u1):
-                of[row + np.uint64(u)] = max(pl + pu * u, 0.0)
+                of[row + U(u)] = max(pl + pu * u, 0.0)
         elif inside:  # the whole footprint is inside the height map: no border tests
             for u in range(tu, u1):
                 x = cx + a00 * u
@@ -188,18 +184,18 @@ def _tile(elev, reach, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f, t
                 i = int(y)
                 fx = x - j
                 fy = y - i
-                k = np.uint64(i * hw + j)
+                k = U(i * hw + j)
                 e = ((ef[k] * (1.0 - fx) + ef[k + one] * fx) * (1.0 - fy)
                      + (ef[k + hwu] * (1.0 - fx) + ef[k + hwu1] * fx) * fy)
-                of[row + np.uint64(u)] = max(pl + pu * u + e, 0.0)
+                of[row + U(u)] = max(pl + pu * u + e, 0.0)
         else:
             for u in range(tu, u1):
-                of[row + np.uint64(u)] = max(pl + pu * u + _sample(elev, cx + a00 * u, cy + a10 * u), 0.0)
-        r0 = row + np.uint64(tu)
+                of[row + U(u)] = max(pl + pu * u + _sample(ef, hh, hw, cx + a00 * u, cy + a10 * u), 0.0)
+        r0 = row + U(tu)
         if f == 4 and u1 - tu == 8:  # the common case, unrolled (the same sums in the same order)
-            c0s = 0.0 + of[r0] + of[r0 + one] + of[r0 + np.uint64(2)] + of[r0 + np.uint64(3)]
-            c1s = 0.0 + of[r0 + np.uint64(4)] + of[r0 + np.uint64(5)] + of[r0 + np.uint64(6)] + of[r0 + np.uint64(7)]
-            c = np.uint64((v >> 2) * cw + (tu >> 2))
+            c0s = 0.0 + of[r0] + of[r0 + one] + of[r0 + U(2)] + of[r0 + U(3)]
+            c1s = 0.0 + of[r0 + U(4)] + of[r0 + U(5)] + of[r0 + U(6)] + of[r0 + U(7)]
+            c = U((v >> 2) * cw + (tu >> 2))
             cf[c] += c0s
             cf[c + one] += c1s
             total += c0s + c1s
@@ -208,10 +204,10 @@ def _tile(elev, reach, a00, a01, b0, a10, a11, b1, p0, pu, pv, out, coarse, f, t
         for c0 in range(tu, u1, max(f, 1)):
             cs = 0.0
             for u in range(c0, min(c0 + max(f, 1), u1)):
-                cs += of[row + np.uint64(u)]
+                cs += of[row + U(u)]
             rs += cs
             if f:
-                coarse[v // f, c0 // f] += cs
+                cf[U((v // f) * cw + c0 // f)] += cs
         total += rs
     return total
 
@@ -226,120 +222,234 @@ def _reflect(i, n):  # pragma: no cover - compiled
     return i
 
 
-@njit(**_JIT)
-def _nonzero_span(row):  # pragma: no cover - compiled
-    """``(first, last + 1)`` of the non-zero entries of ``row``, ``(n, 0)`` if there are none."""
-    n = row.shape[0]
-    lo = 0
-    while lo < n and row[lo] == 0.0:
-        lo += 1
-    if lo == n:
-        return n, 0
-    hi = n
-    while row[hi - 1] == 0.0:
-        hi -= 1
-    return lo, hi
+MAXSEG = 8  # non-zero runs kept per row of the coarse grid (more are merged into the last)
 
 
 @njit(**_JIT)
-def _spread_row(dr, small, sspan, v, tlo, thi, tmp, o):  # pragma: no cover - compiled
-    """Row ``v`` of ``w = max(δ, up₄(small))`` into ``o``; returns the span outside which it is zero.
+def _runs(row, lo, hi, segs):  # pragma: no cover - compiled
+    """The runs of non-zero entries of ``row[lo:hi]`` into ``segs`` (``(MAXSEG, 2)``); returns their number.
+
+    Past ``MAXSEG`` runs the last one is extended over the rest, so the runs always cover every
+    non-zero entry.
+    """
+    n = 0
+    u = lo
+    while u < hi:
+        while u < hi and row[u] == 0.0:
+            u += 1
+        if u == hi:
+            break
+        start = u
+        while u < hi and row[u] != 0.0:
+            u += 1
+        if n < MAXSEG:
+            segs[n, 0], segs[n, 1] = start, u
+            n += 1
+        else:
+            segs[n - 1, 1] = u
+    return n
+
+
+@njit(inline='always', **_JIT)
+def _merge(iv, n, grow, lo, hi, out):  # pragma: no cover - compiled
+    """Intervals ``iv[:n]`` widened by ``grow`` on each side, clipped to ``[lo, hi)``, sorted and merged into ``out``.
+
+    Returns the number of merged intervals; touching intervals merge.
+    """
+    for k in range(1, n):  # insertion sort by start: a handful of intervals
+        s0, s1 = iv[k, 0], iv[k, 1]
+        m = k - 1
+        while m >= 0 and iv[m, 0] > s0:
+            iv[m + 1, 0], iv[m + 1, 1] = iv[m, 0], iv[m, 1]
+            m -= 1
+        iv[m + 1, 0], iv[m + 1, 1] = s0, s1
+    c = 0
+    for k in range(n):
+        s0, s1 = max(iv[k, 0] - grow, lo), min(iv[k, 1] + grow, hi)
+        if s1 <= s0:
+            continue
+        if c > 0 and s0 <= out[c - 1, 1]:
+            out[c - 1, 1] = max(out[c - 1, 1], s1)
+        else:
+            out[c, 0], out[c, 1] = s0, s1
+            c += 1
+    return c
+
+
+@njit(**_JIT)
+def skirt(coarse, kx, ky, gain, floor, out, segs, nseg):  # pragma: no cover - compiled
+    """The gel's elastic skirt on the coarse grid: ``out = max(gain·(G ∗ coarse) − floor, 0)``.
+
+    ``G``: the separable kernel ``kx`` (along columns) ⊗ ``ky`` (along rows), odd lengths, with
+    OpenCV's BORDER_REPLICATE; ``segs`` / ``nseg`` (``(h, MAXSEG, 2)`` / ``(h,)``) receive each row's
+    non-zero runs. ``coarse`` is sparse (the contacts), so both passes work only within reach of
+    its non-zero entries: elsewhere every product is zero. Each pass is a sum of shifted rows, so it
+    vectorises along the row.
+    """
+    h, w = coarse.shape
+    rx, ry = kx.size // 2, ky.size // 2
+    tmp = np.empty((h, w), np.float32)
+    tlo = np.full(h, w, np.int64)  # tmp row i is zero outside [tlo, thi)
+    thi = np.zeros(h, np.int64)
+    pad = np.empty(w + 2 * rx, np.float32)
+    fk = kx.astype(np.float32)
+    for i in range(h):  # along the rows
+        c = coarse[i]
+        lo = 0
+        while lo < w and c[lo] == 0.0:
+            lo += 1
+        if lo == w:
+            continue
+        hi = w
+        while c[hi - 1] == 0.0:
+            hi -= 1
+        pad[:rx] = c[0]
+        pad[rx:rx + w] = c
+        pad[rx + w:] = c[w - 1]
+        a, b = max(lo - rx, 0), min(hi + rx, w)
+        tlo[i], thi[i] = a, b
+        tmp[i] = 0.0  # the column pass reads the union of its rows' spans
+        t = tmp[i, a:b]
+        for k in range(2 * rx + 1):
+            src, q = pad[a + k:b + k], fk[k]
+            for j in range(b - a):
+                t[j] += q * src[j]
+    gk = ky.astype(np.float32)
+    fg, ff, zero = np.float32(gain), np.float32(floor), np.float32(0.0)
+    for i in range(h):  # along the columns
+        o = out[i]
+        o[:] = zero
+        a, b = w, 0
+        for k in range(2 * ry + 1):
+            r = min(max(i + k - ry, 0), h - 1)
+            a, b = min(a, tlo[r]), max(b, thi[r])
+        nseg[i] = 0
+        if b <= a:
+            continue
+        oo = o[a:b]
+        for k in range(2 * ry + 1):
+            r = min(max(i + k - ry, 0), h - 1)
+            if thi[r] <= tlo[r]:
+                continue
+            src, q = tmp[r, a:b], gk[k]
+            for j in range(b - a):
+                oo[j] += q * src[j]
+        for j in range(b - a):
+            oo[j] = max(oo[j] * fg - ff, zero)
+        nseg[i] = _runs(o, a, b, segs[i])
+
+
+# The row stages below index flat arrays with unsigned offsets (``U``) and make no array views: numba
+# then drops its negative-index handling (the loops vectorise) and its reference counting (which costs
+# ≈ 0.2 µs per call with views, against a few hundred pixels of work per call).
+
+
+@njit(inline='always', **_JIT)
+def _spread_row(df, d0, smf, w4, i0, i1, fy, sseg, snum, tlo, thi, tmp, iv, cs, of, o0, W):  # pragma: no cover
+    """One row of ``w = max(δ, up₄(small))``: δ at ``df[d0:d0 + W]``, the result at ``of[o0:o0 + W]``.
 
     ``up₄`` is ``cv2.resize(INTER_LINEAR)`` by 4: output pixel u samples ``(u + ½)/4 − ½`` of
-    ``small``, i.e. for u = 4j + k the weights (⅜, ⅝), (⅛, ⅞) on columns (j − 1, j) for k = 0, 1
-    and (⅞, ⅛), (⅝, ⅜) on (j, j + 1) for k = 2, 3 (rows likewise); coordinates are clamped at the
-    borders. ``sspan``: the non-zero span of each row of ``small``; ``[tlo, thi)``: the columns of
-    the tiles in which the penetration wrote this row of δ (``dr``), zero elsewhere. Outside both,
-    every term is zero, so only the parts that can differ from zero are computed. ``tmp``: scratch
-    of ``small``'s width + 2. (Loops run over slices from a constant start: numba's negative-index
-    handling then folds away and they vectorise.)
+    ``small`` (flat ``smf``, rows of ``w4``), i.e. rows ``i0``, ``i1`` with weight ``fy`` on i1 and,
+    for u = 4j + k, the weights (⅜, ⅝), (⅛, ⅞) on columns (j − 1, j) for k = 0, 1 and (⅞, ⅛),
+    (⅝, ⅜) on (j, j + 1) for k = 2, 3; coordinates are clamped at the borders. ``sseg`` / ``snum``:
+    the non-zero runs of each row of ``small`` (:func:`skirt`); ``[tlo, thi)``: the columns of the
+    tiles in which the penetration wrote this row of δ, zero elsewhere. Outside these every term is
+    zero, so only the runs are computed. ``tmp``: scratch of ``w4 + 2``; ``iv``: scratch intervals;
+    ``cs`` (``(2·MAXSEG + 1, 2)``) receives the row's runs in pixels; returns their number.
     """
-    W = o.shape[0]
-    h4, w4 = small.shape
-    y = (v + 0.5) / 4 - 0.5
-    i0 = math.floor(y)
-    fy = np.float32(y - i0)
-    if i0 < 0:
-        i0, fy = 0, np.float32(0.0)
-    i1 = min(i0 + 1, h4 - 1)
-    j0, j1 = min(sspan[i0, 0], sspan[i1, 0]), max(sspan[i0, 1], sspan[i1, 1])
-    lo, hi = W, 0
+    n = 0
+    for i in range(i0, i1 + 1):  # i1 is i0 or i0 + 1
+        for k in range(snum[i]):
+            iv[n, 0], iv[n, 1] = sseg[i, k, 0], sseg[i, k, 1]
+            n += 1
+    # outputs 4j .. 4j + 3 read columns j − 1 .. j + 1: non-zero for j within one column of a run
+    n = _merge(iv, n, 1, 0, w4, cs)
+    a, b, c, d = np.float32(0.375), np.float32(0.625), np.float32(0.125), np.float32(0.875)
     zero = np.float32(0.0)
-    if j1 > j0:  # outputs 4j .. 4j + 3 read columns j − 1 .. j + 1: non-zero for j in [j0 − 1, j1 + 1) only
-        ja, jb = max(j0 - 1, 0), min(j1 + 1, w4)
+    s0, s1 = U(i0 * w4), U(i1 * w4)
+    end = 0
+    for m in range(n):
+        ja, jb = cs[m, 0], cs[m, 1]
         ca, cb = max(ja - 1, 0), min(jb + 1, w4)  # the columns they read; tmp[j + 1] holds column j
-        s0, s1, tt = small[i0, ca:cb], small[i1, ca:cb], tmp[ca + 1:cb + 1]
-        for j in range(cb - ca):
-            tt[j] = s0[j] + (s1[j] - s0[j]) * fy
-        tmp[0], tmp[w4 + 1] = tmp[1], tmp[w4]  # clamped borders (read only when ja = 0, jb = w4)
-        a, b, c, d = np.float32(0.375), np.float32(0.625), np.float32(0.125), np.float32(0.875)
-        tt, oo = tmp[ja:jb + 2], o[4 * ja:4 * jb]
-        for m in range(jb - ja):
-            tm, t, tp = tt[m], tt[m + 1], tt[m + 2]
-            oo[4 * m] = a * tm + b * t
-            oo[4 * m + 1] = c * tm + d * t
-            oo[4 * m + 2] = d * t + c * tp
-            oo[4 * m + 3] = b * t + a * tp
-        lo, hi = 4 * ja, 4 * jb
-        o[:lo] = zero
-        o[hi:] = zero
-    else:
-        o[:] = zero
+        for k in range(cb - ca):
+            j = U(ca) + U(k)
+            tmp[j + U(1)] = smf[s0 + j] + (smf[s1 + j] - smf[s0 + j]) * fy
+        if ja == 0:
+            tmp[0] = tmp[1]  # clamped borders
+        if jb == w4:
+            tmp[w4 + 1] = tmp[w4]
+        for k in range(4 * ja - end):
+            of[U(o0) + U(end) + U(k)] = zero
+        for k in range(jb - ja):
+            j = U(ja) + U(k)  # tmp[j], tmp[j + 1], tmp[j + 2]: columns j − 1, j, j + 1
+            tm, t, tp = tmp[j], tmp[j + U(1)], tmp[j + U(2)]
+            u = U(o0) + U(4) * j
+            of[u] = a * tm + b * t
+            of[u + U(1)] = c * tm + d * t
+            of[u + U(2)] = d * t + c * tp
+            of[u + U(3)] = b * t + a * tp
+        end = 4 * jb
+        cs[m, 0], cs[m, 1] = 4 * ja, 4 * jb
+    for k in range(W - end):
+        of[U(o0) + U(end) + U(k)] = zero
     if thi > tlo:  # max(δ, ·) where δ was written (elsewhere δ = +0 and max(+0, x ≥ +0) = x)
-        dd, oo = dr[tlo:thi], o[tlo:thi]
-        for u in range(thi - tlo):
-            oo[u] = max(dd[u], oo[u])
-        lo, hi = min(lo, tlo), max(hi, thi)
-    return lo, hi
+        for k in range(thi - tlo):
+            u = U(tlo) + U(k)
+            of[U(o0) + u] = max(df[U(d0) + u], of[U(o0) + u])
+        for m in range(n):
+            iv[m, 0], iv[m, 1] = cs[m, 0], cs[m, 1]
+        iv[n, 0], iv[n, 1] = tlo, thi
+        n = _merge(iv, n + 1, 0, 0, W, cs)
+    return n
 
 
-@njit(**_JIT)
-def _shear_row(r0, r1, r2, fsx, fsy, lo, hi, o):  # pragma: no cover - compiled
-    """``o = max(0, w − w·(sx·∂w/∂u + sy·∂w/∂v))`` for the middle row ``r1`` of three rows of ``w``.
+@njit(inline='always', **_JIT)
+def _shear_row(rf, o0, o1, o2, W, fsx, fsy, lo, hi, of, oo):  # pragma: no cover - compiled
+    """``max(0, w − w·(sx·∂w/∂u + sy·∂w/∂v))`` over ``[lo, hi)`` for the row of ``w`` at ``rf[o1:]`` into ``of[oo:]``.
 
-    The first-order tangential drag of a tilted press; ``sx``, ``sy`` include the Sobel
-    normalisation (1 / (8·pixel pitch)) and the shear gain; ``∂/∂u``, ``∂/∂v`` are unscaled 3 × 3
-    Sobel derivatives. ``r1`` is zero outside ``[lo, hi)``, and so is the result (w = 0 there).
+    The first-order tangential drag of a tilted press; ``o0``, ``o2``: the rows above and below;
+    ``sx``, ``sy`` include the Sobel normalisation (1 / (8·pixel pitch)) and the shear gain;
+    ``∂/∂u``, ``∂/∂v`` are unscaled 3 × 3 Sobel derivatives. Where the row is zero the result is
+    zero: the caller zero-fills those columns.
     """
-    W = o.shape[0]
     two, zero = np.float32(2.0), np.float32(0.0)
-    o[:] = zero
-    a, b = max(lo, 1) - 1, min(hi, W - 1) + 1  # columns [a + 1, b − 1) and their neighbours
-    if b - a >= 3:
-        q0, q1, q2, oo = r0[a:b], r1[a:b], r2[a:b], o[a:b]
-        for u in range(1, b - a - 1):
-            gx = (q0[u + 1] - q0[u - 1]) + two * (q1[u + 1] - q1[u - 1]) + (q2[u + 1] - q2[u - 1])
-            gy = (q2[u - 1] - q0[u - 1]) + two * (q2[u] - q0[u]) + (q2[u + 1] - q0[u + 1])
-            c = q1[u]
-            oo[u] = max(c - c * (fsx * gx + fsy * gy), zero)
+    r0, r1, r2, ro = U(o0), U(o1), U(o2), U(oo)
+    a, b = max(lo, 1), min(hi, W - 1)
+    for k in range(b - a):
+        u = U(a) + U(k)
+        um, up = u - U(1), u + U(1)
+        gx = (rf[r0 + up] - rf[r0 + um]) + two * (rf[r1 + up] - rf[r1 + um]) + (rf[r2 + up] - rf[r2 + um])
+        gy = (rf[r2 + um] - rf[r0 + um]) + two * (rf[r2 + u] - rf[r0 + u]) + (rf[r2 + up] - rf[r0 + up])
+        c = rf[r1 + u]
+        of[ro + u] = max(c - c * (fsx * gx + fsy * gy), zero)
     for u, nb in ((0, 1), (W - 1, W - 2)):  # reflected columns: u ± 1 → the same neighbour, ∂/∂u = 0
         if lo <= u < hi:
-            gy = two * (r2[nb] - r0[nb]) + two * (r2[u] - r0[u])
-            c = r1[u]
-            o[u] = max(c - c * (fsy * gy), zero)
+            gy = two * (rf[r2 + U(nb)] - rf[r0 + U(nb)]) + two * (rf[r2 + U(u)] - rf[r0 + U(u)])
+            c = rf[r1 + U(u)]
+            of[ro + U(u)] = max(c - c * (fsy * gy), zero)
 
 
-@njit(**_JIT)
-def _shade_row(r0, r1, r2, fkx, fky, flx, fly, flz, fg, lo, hi, row):  # pragma: no cover - compiled
-    """Shading of the middle row ``r1`` of three rows of ``w`` (see :func:`optics`) into ``row``.
+@njit(inline='always', **_JIT)
+def _shade_row(wf, o0, o1, o2, W, fkx, fky, flx, fly, flz, fg, lo, hi, row):  # pragma: no cover - compiled
+    """Shading over ``[lo, hi)`` of the row of ``w`` at ``wf[o1:]`` (rows above/below at ``o0``, ``o2``) into ``row``.
 
-    Outside ``[lo, hi)`` the 3 × 3 neighbourhood of w is zero, so ∇w = 0 and the shading is ``lz``
-    exactly: only ``[lo, hi)`` is computed (branch-free, so it vectorises).
+    See :func:`optics`. Where the 3 × 3 neighbourhood of w is zero, ∇w = 0 and the shading is
+    ``lz`` exactly: the caller fills those columns and calls this on the others (branch-free, so
+    it vectorises).
     """
-    W = row.shape[0]
     one, two = np.float32(1.0), np.float32(2.0)
-    row[:] = flz
-    a, b = max(lo, 1) - 1, min(hi, W - 1) + 1  # columns [a + 1, b − 1) and their neighbours
-    if b - a >= 3:
-        q0, q1, q2, rr = r0[a:b], r1[a:b], r2[a:b], row[a:b]
-        for u in range(1, b - a - 1):
-            gx = fkx * ((q0[u + 1] - q0[u - 1]) + two * (q1[u + 1] - q1[u - 1]) + (q2[u + 1] - q2[u - 1]))
-            gy = fky * ((q2[u - 1] - q0[u - 1]) + two * (q2[u] - q0[u]) + (q2[u + 1] - q0[u + 1]))
-            rr[u] = (gx * flx + gy * fly + flz) / np.sqrt(gx * gx + gy * gy + one) + fg * q1[u]
+    r0, r1, r2 = U(o0), U(o1), U(o2)
+    a, b = max(lo, 1), min(hi, W - 1)
+    for k in range(b - a):
+        u = U(a) + U(k)
+        um, up = u - U(1), u + U(1)
+        gx = fkx * ((wf[r0 + up] - wf[r0 + um]) + two * (wf[r1 + up] - wf[r1 + um]) + (wf[r2 + up] - wf[r2 + um]))
+        gy = fky * ((wf[r2 + um] - wf[r0 + um]) + two * (wf[r2 + u] - wf[r0 + u]) + (wf[r2 + up] - wf[r0 + up]))
+        row[u] = (gx * flx + gy * fly + flz) / np.sqrt(gx * gx + gy * gy + one) + fg * wf[r1 + u]
     for u, nb in ((0, 1), (W - 1, W - 2)):  # reflected columns: ∂/∂u = 0
         if lo <= u < hi:
-            gy = fky * (two * (r2[nb] - r0[nb]) + two * (r2[u] - r0[u]))
-            row[u] = (gy * fly + flz) / np.sqrt(gy * gy + one) + fg * r1[u]
+            gy = fky * (two * (wf[r2 + U(nb)] - wf[r0 + U(nb)]) + two * (wf[r2 + U(u)] - wf[r0 + U(u)]))
+            row[u] = (gy * fly + flz) / np.sqrt(gy * gy + one) + fg * wf[r1 + U(u)]
 
 
 @njit(**_JIT)
@@ -367,64 +477,91 @@ def _histogram(gray, hist):  # pragma: no cover - compiled
 
 
 @njit(**_JIT)
-def optics(delta, tspan, small, wpre, sx, sy, kx, ky, lx, ly, lz, gain, base, noise, oy, ox,
-           w, raw, diff, hist):  # pragma: no cover - compiled
+def optics(delta, tspan, small, sseg, snum, wpre, sx, sy, kx, ky, lx, ly, lz, gain, brow, bcol, noise, nscale,
+           oy, ox, w, raw, diff, hist, stretch, image):  # pragma: no cover - compiled
     """Spreading, shear, luminance, quantisation and histogram in one pass over the rows.
 
-    * ``w = max(δ, up₄(small))`` (:func:`_spread_row`; ``small``: the blurred coarse grid), or
-      ``w = wpre`` when ``wpre`` is not empty (spreading computed elsewhere);
+    * ``w = max(δ, up₄(small))`` (:func:`_spread_row`; ``small``: the skirt on the coarse grid,
+      ``sseg`` / ``snum`` its non-zero runs, from :func:`skirt`), or ``w = wpre`` when ``wpre`` is
+      not empty (spreading computed elsewhere);
     * when ``(sx, sy) ≠ 0``, the shear of :func:`_shear_row`; ``w`` receives the result;
     * ``I = (lx·∂w/∂x + ly·∂w/∂y + lz) / |(∂w/∂x, ∂w/∂y, 1)| + gain·w + base + noise`` with
-      ``∂w/∂x = kx·Sobel_u``, ``∂w/∂y = ky·Sobel_v`` (3 × 3, BORDER_REFLECT_101) and ``base`` the
-      background minus ``lz``; ``raw = u8(I)``, ``diff = u8(raw − reference)``, ``u8``: to nearest,
-      saturated to 0..255; ``hist``: the 256-bin histogram of ``diff``. ``noise`` is read at
-      ``[oy + v, ox + u]``. Empty ``raw`` (markers: the caller shades ``w`` itself): ``w`` only.
+      ``∂w/∂x = kx·Sobel_u``, ``∂w/∂y = ky·Sobel_v`` (3 × 3, BORDER_REFLECT_101) and
+      ``base[v, u] = brow[v] − bcol[u]`` the background minus ``lz``; ``raw = u8(I)``,
+      ``diff = u8(raw − reference)``, ``u8``: to nearest, saturated to 0..255; ``hist``: the 256-bin
+      histogram of ``diff``. ``noise`` (int16, ``nscale`` grey levels per unit, a power of two) is
+      read at ``[oy + v, ox + u]``. Empty ``raw`` (markers: the caller shades ``w`` itself): ``w`` only.
+    * ``image``: :func:`contrast` of ``diff`` with ``stretch = (p_lo, p_hi, min_range)``.
 
     Each stage lags the one it reads by a row, so the rows it needs are still in cache; every stage
-    computes only the columns where its inputs are not all zero (the spans are exact, so the result
-    is the same as computing every pixel).
+    computes only the runs of columns where its inputs are not all zero (the runs are exact, so the
+    result is the same as computing every pixel). All arrays must be C-contiguous.
     """
     H, W = w.shape
     shade = raw.shape[0] > 0
     sheared = sx != 0.0 or sy != 0.0
-    sspan = np.empty((small.shape[0], 2), np.int64)
-    for i in range(small.shape[0]):
-        sspan[i, 0], sspan[i, 1] = _nonzero_span(small[i])
-    ring = np.empty((3 if sheared else 0, W), np.float32)  # pre-shear rows r − 2 .. r
-    span = np.empty((H, 2), np.int64)  # w is zero outside span[v]
-    tmp = np.empty(small.shape[1] + 2, np.float32)
+    K = 2 * MAXSEG + 1
+    ring = np.empty(3 * W if sheared else 0, np.float32)  # pre-shear rows r − 2 .. r
+    runs = np.empty((H, K, 2), np.int64)  # w is zero outside runs[v, :nrun[v]]
+    nrun = np.zeros(H, np.int64)
+    iv = np.empty((3 * K, 2), np.int64)
+    lum = np.empty((3 * K, 2), np.int64)
+    h4, w4 = small.shape
+    tmp = np.empty(w4 + 2, np.float32)
     row = np.empty(W, np.float32)
+    wf, df, smf, pf = w.reshape(-1), delta.reshape(-1), small.reshape(-1), wpre.reshape(-1)
+    rf, dfl, nf = raw.reshape(-1), diff.reshape(-1), noise.reshape(-1)
+    wn = noise.shape[1]
     fsx, fsy = np.float32(sx), np.float32(sy)
     fkx, fky, flx, fly, flz, fg = (np.float32(kx), np.float32(ky), np.float32(lx), np.float32(ly),
                                    np.float32(lz), np.float32(gain))
-    half, zero, top = np.float32(0.5), np.float32(0.0), np.float32(255.0)
+    half, zero, top, fns = np.float32(0.5), np.float32(0.0), np.float32(255.0), np.float32(nscale)
     for r in range(H + 2):
         if r < H:
-            dst = ring[r % 3] if sheared else w[r]
+            dst, d0 = (ring, (r % 3) * W) if sheared else (wf, r * W)
             if wpre.shape[0] > 0:
-                dst[:] = wpre[r]
-                span[r, 0], span[r, 1] = 0, W
+                for k in range(W):
+                    dst[U(d0) + U(k)] = pf[U(r * W) + U(k)]
+                runs[r, 0, 0], runs[r, 0, 1], nrun[r] = 0, W, 1
             else:
+                y = (r + 0.5) / 4 - 0.5
+                i0 = math.floor(y)
+                fy = np.float32(y - i0)
+                if i0 < 0:
+                    i0, fy = 0, np.float32(0.0)
                 t = r // TILE
-                span[r, 0], span[r, 1] = _spread_row(delta[r], small, sspan, r, tspan[t, 0], tspan[t, 1], tmp, dst)
+                nrun[r] = _spread_row(df, r * W, smf, w4, i0, min(i0 + 1, h4 - 1), fy, sseg, snum, tspan[t, 0],
+                                      tspan[t, 1], tmp, iv, runs[r], dst, d0, W)
         if sheared and 1 <= r <= H:
             p = r - 1
-            _shear_row(ring[_reflect(p - 1, H) % 3], ring[p % 3], ring[_reflect(p + 1, H) % 3], fsx, fsy,
-                       span[p, 0], span[p, 1], w[p])
+            o0, o1, o2 = (_reflect(p - 1, H) % 3) * W, (p % 3) * W, (_reflect(p + 1, H) % 3) * W
+            for k in range(W):
+                wf[U(p * W) + U(k)] = zero
+            for m in range(nrun[p]):
+                _shear_row(ring, o0, o1, o2, W, fsx, fsy, runs[p, m, 0], runs[p, m, 1], wf, p * W)
         v = r - 2 if sheared else r - 1
         if not shade or v < 0 or v >= H:
             continue
         a, b = _reflect(v - 1, H), _reflect(v + 1, H)
-        lo = max(min(span[a, 0], span[v, 0], span[b, 0]) - 1, 0)
-        hi = min(max(span[a, 1], span[v, 1], span[b, 1]) + 1, W)
-        _shade_row(w[a], w[v], w[b], fkx, fky, flx, fly, flz, fg, lo, hi, row)
-        bv, n, ro, do = base[v], noise[oy + v, ox:ox + W], raw[v], diff[v]
-        for u in range(W):
-            q = np.int32(min(max(row[u] + bv[u] + n[u] + half, zero), top))  # clip; truncation rounds to nearest
-            ro[u] = q
-            do[u] = np.int32(min(max(np.float32(q) - (bv[u] + flz) + half, zero), top))
+        n = 0
+        for q in range(min(a, v, b), max(a, v, b) + 1):  # rows v − 1 .. v + 1, reflected at the borders
+            for m in range(nrun[q]):
+                iv[n, 0], iv[n, 1] = runs[q, m, 0], runs[q, m, 1]
+                n += 1
+        n = _merge(iv, n, 1, 0, W, lum)  # the 3 × 3 stencil reaches one column further
+        row[:] = flz
+        for m in range(n):
+            _shade_row(wf, a * W, v * W, b * W, W, fkx, fky, flx, fly, flz, fg, lum[m, 0], lum[m, 1], row)
+        bv, n0, o = brow[v], U((oy + v) * wn + ox), U(v * W)
+        for k in range(W):
+            u = U(k)
+            b_ = bv - bcol[u]
+            q = np.int32(min(max(row[u] + b_ + np.float32(nf[n0 + u]) * fns + half, zero), top))  # clip; truncation
+            rf[o + u] = q  # rounds to nearest
+            dfl[o + u] = np.int32(min(max(np.float32(q) - (b_ + flz) + half, zero), top))
     if shade:
         _histogram(diff, hist)
+        contrast(diff, hist, stretch[0], stretch[1], stretch[2], image)
 
 
 @njit(**_JIT)

@@ -16,9 +16,13 @@ The model, step by step (each step is a documented, configurable physical effect
 2. **Elastic spreading.** A gel layer of thickness t does not stop at the contact edge: its surface
    sags around each contact over a length comparable to t. As in Taxim's pyramid of Gaussian
    filters (Si & Yuan 2022) we take the gel surface displacement
-   ``w = max(δ, κ·G_σ ∗ δ)`` with σ = ``spread_mm`` and κ = ``spread_gain``. Where contacts are
-   close (the 0.9 mm gaps inside a cell) the skirts add up, so the gel bridges them more as the
-   contacts grow. ``w`` is the depth map (like the vendor SDK's Depth output).
+   ``w = max(δ, max(κ·G_σ ∗ δ − ε, 0))`` with σ = ``spread_mm``, κ = ``spread_gain`` and the
+   skirt's floor ε = ``spread_floor_mm``. Where contacts are close (the 0.9 mm gaps inside a cell)
+   the skirts add up, so the gel bridges them more as the contacts grow. The floor (0.1 µm by
+   default, lowering every skirt by that much so it stays continuous) ends each skirt where it
+   no longer shows: 0.1 µm of displacement brightens the membrane by 0.04 grey levels and tilts it
+   by ≈ 10⁻³, far under the camera noise; beyond it the gel is flat, which the renderer exploits.
+   ``w`` is the depth map (like the vendor SDK's Depth output).
 3. **Shear.** A tilted indenter drags the gel surface tangentially, most where it is pressed
    deepest: material points move by ``ζ·w·tan(tilt)`` down the tilt gradient (first-order warp),
    which stretches the deep-side dots.
@@ -97,6 +101,7 @@ class SensorConfig:
     gel_modulus_mpa: float = 0.3
     spread_mm: float = 0.45
     spread_gain: float = 2.0
+    spread_floor_mm: float = 1e-4
     shear_gain: float = 6.0
     indent_gain_per_mm: float = 420.0
     background_rgb: list[float] = field(default_factory=lambda: [88.0, 92.0, 96.0])
@@ -114,7 +119,8 @@ class SensorConfig:
         checks = {
             "width_px": (16, 4096), "height_px": (16, 4096), "width_mm": (1.0, 200.0), "height_mm": (1.0, 200.0),
             "gel_thickness_mm": (0.2, 10.0), "gel_modulus_mpa": (0.001, 100.0), "spread_mm": (0.0, 5.0),
-            "spread_gain": (0.0, 10.0), "shear_gain": (0.0, 100.0), "indent_gain_per_mm": (0.0, 5000.0),
+            "spread_gain": (0.0, 10.0), "spread_floor_mm": (0.0, 0.01), "shear_gain": (0.0, 100.0),
+            "indent_gain_per_mm": (0.0, 5000.0),
             "vignetting": (0.0, 0.9), "noise_std": (0.0, 50.0), "contrast_low_pct": (0.0, 50.0),
             "contrast_high_pct": (50.0, 100.0), "contrast_min_range": (1.0, 255.0), "marker_radius_mm": (0.01, 1.0),
         }
@@ -203,6 +209,7 @@ class TactileSensor:
 
     NOISE_BANKS = 4
     NOISE_PAD = 64
+    NOISE_SCALE = 1024  # int16 units per grey level of the luminance noise bank
 
     def __init__(self, cfg: SensorConfig | None = None, noise_seed: int = 0):
         self.cfg = cfg = cfg or SensorConfig()
@@ -225,8 +232,16 @@ class TactileSensor:
         lum = np.array([0.299, 0.587, 0.114], dtype=np.float32)
         self.light_gray = (self.mix[:, :-1].T @ lum)[:, None] * self.lights  # (K, 3), Σ over lights below
         self.light_gray = self.light_gray.sum(axis=0)  # one effective light for the luminance
-        self.background_gray = np.ascontiguousarray(self.background @ lum)  # (H, W)
-        self.background_gray_minus_lz = np.ascontiguousarray(self.background_gray - np.float32(self.light_gray[2]))
+        # the grey background is separable: G·(1 − V·(x'² + y'²)) − lz = row term − column term, so the
+        # compiled optics compute it from two vectors instead of reading a frame of it (a float32 subtraction,
+        # the same here and there)
+        grey = float(np.asarray(cfg.background_rgb, np.float64) @ lum.astype(np.float64))
+        lz = float(self.light_gray[2])
+        xn = self.xs[0].astype(np.float64) / (cfg.width_mm / 2)
+        yn = self.ys[:, 0].astype(np.float64) / (cfg.width_mm / 2)
+        self._bg_cols = np.ascontiguousarray((grey * cfg.vignetting * xn ** 2).astype(np.float32))  # (W,)
+        self._bg_rows = np.ascontiguousarray((grey - lz - grey * cfg.vignetting * yn ** 2).astype(np.float32))  # (H,)
+        self.background_gray_minus_lz = np.ascontiguousarray(self._bg_rows[:, None] - self._bg_cols[None, :])
         self._light_gray = tuple(float(v) for v in self.light_gray)
         self._indent_gain = float(cfg.indent_gain_per_mm)
         self.xs_full = np.ascontiguousarray(np.broadcast_to(self.xs, (H, W)))
@@ -235,8 +250,10 @@ class TactileSensor:
         bank_rng = np.random.default_rng(noise_seed)
         shape = (self.NOISE_BANKS, H + self.NOISE_PAD, W + self.NOISE_PAD)
         self.noise_bank = bank_rng.standard_normal((*shape, 3), dtype=np.float32) * np.float32(cfg.noise_std)
-        # luminance of independent per-channel noise (same draws, so gray and RGB frames agree)
-        self.noise_bank_gray = np.ascontiguousarray(self.noise_bank @ lum)
+        # luminance of independent per-channel noise (same draws, so gray and RGB frames agree), kept as
+        # int16 in 1/1024 grey levels (half the memory traffic of float32; the steps are far below the noise)
+        self._noise_i16 = np.ascontiguousarray(np.round((self.noise_bank @ lum) * self.NOISE_SCALE).astype(np.int16))
+        self.noise_bank_gray = self._noise_i16.astype(np.float32) / np.float32(self.NOISE_SCALE)  # the same values
         zero = np.zeros((H, W), np.float32)
         self.reference_gray = self._luminance(zero, None)  # noise-free, no contact
         # per-frame scratch (a sensor renders one frame at a time): δ is kept zero between frames (the
@@ -249,7 +266,14 @@ class TactileSensor:
         self._tiles = np.empty((-(-H // _kernels.TILE) * -(-W // _kernels.TILE), 2), np.int64)
         self._diff = np.empty((H, W), np.uint8)
         self._hist = np.empty(256, np.int64)
+        self._stretch = np.array([cfg.contrast_low_pct / 100.0, cfg.contrast_high_pct / 100.0, cfg.contrast_min_range])
         self._no_small = np.zeros((0, 0), np.float32)
+        h4, w4 = self._coarse.shape
+        self._small = np.empty((h4, w4), np.float32)
+        self._sseg = np.empty((h4, _kernels.MAXSEG, 2), np.int64)
+        self._snum = np.zeros(h4, np.int64)
+        if self._compiled:
+            self._kx, self._ky = self._skirt_kernels()
         self._no_image = np.zeros((0, 0), np.uint8)
 
     def _markers(self) -> np.ndarray:
@@ -266,15 +290,25 @@ class TactileSensor:
 
     SPREAD_FACTOR = 4  # the spreading is computed on a grid this many times coarser
 
+    def _skirt_kernels(self) -> tuple[np.ndarray, np.ndarray]:
+        """The 1-D Gaussians of the skirt on the coarse grid, along x and y (OpenCV's, as GaussianBlur makes them)."""
+        cfg, f = self.cfg, self.SPREAD_FACTOR
+        sigmas = (cfg.spread_mm / cfg.pixel_x_mm / f, cfg.spread_mm / cfg.pixel_y_mm / f)
+        return tuple(np.ascontiguousarray(cv2.getGaussianKernel(round(s * 8 + 1) | 1, s, cv2.CV_32F).ravel())
+                     for s in sigmas)  # OpenCV's size for float images: ±4σ
+
     def _blurred_coarse(self, coarse: np.ndarray) -> np.ndarray:
-        """``κ·G_σ ∗ δ`` on the coarse grid (``coarse``: δ averaged over its blocks, ``INTER_AREA``)."""
+        """``max(κ·G_σ ∗ δ − ε, 0)`` on the coarse grid (``coarse``: δ averaged over its blocks, ``INTER_AREA``).
+
+        The OpenCV formulation, the reference of the compiled :func:`twin._kernels.skirt`.
+        """
         cfg, f = self.cfg, self.SPREAD_FACTOR
         small = cv2.GaussianBlur(coarse, (0, 0), sigmaX=cfg.spread_mm / cfg.pixel_x_mm / f,
                                  sigmaY=cfg.spread_mm / cfg.pixel_y_mm / f, borderType=cv2.BORDER_REPLICATE)
-        return cv2.multiply(small, float(cfg.spread_gain))
+        return cv2.max(cv2.subtract(cv2.multiply(small, float(cfg.spread_gain)), float(cfg.spread_floor_mm)), 0.0)
 
     def _spread(self, delta: np.ndarray) -> np.ndarray:
-        """``w = max(δ, κ·G_σ ∗ δ)``, the blur at quarter resolution (σ is tens of pixels; the result is smooth).
+        """``w = max(δ, max(κ·G_σ ∗ δ − ε, 0))``, the blur at quarter resolution (σ is tens of pixels; smooth).
 
         The OpenCV formulation: the reference of the compiled spreading in :func:`twin._kernels.optics`,
         and the path for frame sizes that the coarse grid does not divide.
@@ -334,10 +368,12 @@ class TactileSensor:
 
     def _kernels(self, heightmap: HeightMap, affine: tuple[float, ...], tilt: tuple[float, float],
                  window: tuple[int, int, int]) -> tuple:
-        """Penetration, spreading, shear and optics on the scratch δ; ``(Σδ, tiles, values, w, raw_gray, diff, hist)``.
+        """Penetration, skirt, spreading, shear, optics and contrast on the scratch δ.
 
         ``affine``: ``(a00, a01, b0, a10, a11, b1, p0, pu, pv)`` of :func:`twin._kernels.penetration`;
-        ``tilt``: ``(R20, R21)`` of T_PS; ``window``: the noise window. Leaves δ's scratch zero.
+        ``tilt``: ``(R20, R21)`` of T_PS; ``window``: the noise window. Returns ``(Σδ, tiles, values,
+        w, raw_gray, image)`` (``raw_gray`` and ``image`` empty with markers: :meth:`render` shades
+        those frames itself). Leaves δ's scratch zero.
         """
         cfg = self.cfg
         H, W = cfg.height_px, cfg.width_px
@@ -346,7 +382,9 @@ class TactileSensor:
         total, n = _kernels.penetration(heightmap.elevation_mm, heightmap.block_max, *affine, delta, self._coarse,
                                         self._tspan, self._tiles)
         # the compiled spreading needs the coarse grid to divide the frame (block means = INTER_AREA only then)
-        small = self._blurred_coarse(self._coarse) if self._compiled else self._no_small
+        if self._compiled:
+            _kernels.skirt(self._coarse, self._kx, self._ky, float(cfg.spread_gain), float(cfg.spread_floor_mm),
+                           self._small, self._sseg, self._snum)
         wpre = self._no_small if self._compiled else self._spread(delta)
         # shear: tilt of the gel plane relative to the plate, as a gradient of depth (dimensionless);
         # tangential displacement s = ζ·w·tilt (mm): deeper points move further; w(x − s) ≈ w − s·∇w
@@ -355,16 +393,19 @@ class TactileSensor:
             sx, sy = tilt[0] * cfg.shear_gain / (8 * px), tilt[1] * cfg.shear_gain / (8 * py)
         k, oy, ox = window
         w = np.empty((H, W), np.float32)
-        shade = self.marker_dim is None  # markers multiply the shading: render() takes the OpenCV path
-        raw_gray, diff = (np.empty((H, W), np.uint8), self._diff) if shade else (self._no_image, self._no_image)
+        if self.marker_dim is None:
+            raw_gray, diff, image = np.empty((H, W), np.uint8), self._diff, np.empty((H, W), np.uint8)
+        else:  # markers multiply the shading: render() takes the OpenCV path
+            raw_gray = diff = image = self._no_image
         lx, ly, lz = self._light_gray
-        _kernels.optics(delta, self._tspan, small, wpre, sx, sy, 1.0 / (8 * px), 1.0 / (8 * py), lx, ly, lz,
-                        self._indent_gain, self.background_gray_minus_lz, self.noise_bank_gray[k], oy, ox,
-                        w, raw_gray, diff, self._hist)
+        _kernels.optics(delta, self._tspan, self._small, self._sseg, self._snum, wpre, sx, sy,
+                        1.0 / (8 * px), 1.0 / (8 * py), lx, ly, lz, self._indent_gain, self._bg_rows, self._bg_cols,
+                        self._noise_i16[k], 1.0 / self.NOISE_SCALE, oy, ox, w, raw_gray, diff, self._hist,
+                        self._stretch, image)
         tiles = self._tiles[:n].copy()
         values = np.empty((n, _kernels.TILE, _kernels.TILE), np.float32)
         _kernels.take_tiles(delta, tiles, n, values)  # δ's scratch is zero again
-        return total, tiles, values, w, raw_gray, diff, self._hist
+        return total, tiles, values, w, raw_gray, image
 
     def render(self, heightmap: HeightMap, T_PS: np.ndarray, rng: np.random.Generator | None,
                rgb: bool = False, noise_window: tuple[int, int, int] | None = None) -> TactileFrame:
@@ -378,9 +419,9 @@ class TactileSensor:
             noise_window: reuse a frame's ``noise_window`` instead of drawing one (re-rendering).
         """
         cfg = self.cfg
-        if noise_window is None:
-            k = int(rng.integers(self.NOISE_BANKS))
-            oy, ox = (int(v) for v in rng.integers(self.NOISE_PAD, size=2))
+        if noise_window is None:  # one draw: bank, row offset, column offset
+            k, rest = divmod(int(rng.integers(self.NOISE_BANKS * self.NOISE_PAD ** 2)), self.NOISE_PAD ** 2)
+            oy, ox = divmod(rest, self.NOISE_PAD)
         else:
             k, oy, ox = (int(v) for v in noise_window)
             if not (0 <= k < self.NOISE_BANKS and 0 <= oy < self.NOISE_PAD and 0 <= ox < self.NOISE_PAD):
@@ -397,15 +438,14 @@ class TactileSensor:
         # gel plane depth z_P at pixel (u, v) = t_z + R20·(u − cu)·px + R21·(v − cv)·py
         pu, pv = r20 * px, r21 * py
         try:
-            total, tiles, values, w, raw_gray, diff, hist = self._kernels(
+            total, tiles, values, w, raw_gray, image = self._kernels(
                 heightmap, (a00, a01, b0, a10, a11, b1, tz - pu * cu - pv * cv_, pu, pv), (r20, r21), (k, oy, ox))
         except BaseException:
             self._delta[:] = 0.0  # whatever failed, the next frame starts from a clean scratch
             raise
         if self.marker_dim is not None:  # markers multiply the shading: the OpenCV formulation
             raw_gray, diff = self.luminance_images(w, self.noise_bank_gray[k, oy:oy + H, ox:ox + W])
-            hist = None
-        image = contrast_map(diff, cfg.contrast_low_pct, cfg.contrast_high_pct, cfg.contrast_min_range, hist=hist)
+            image = contrast_map(diff, cfg.contrast_low_pct, cfg.contrast_high_pct, cfg.contrast_min_range)
         raw_rgb = None
         if rgb:
             window = self.noise_bank[k, oy:oy + H, ox:ox + W]

@@ -132,6 +132,49 @@ def _upsample4(small):
     return np.stack([a * tm + b * t, c * tm + d * t, d * t + c * tp, b * t + a * tp], axis=2).reshape(4 * h4, 4 * w4)
 
 
+def _runs_of(small):
+    """The non-zero runs of each row of ``small``, as :func:`twin._kernels.skirt` returns them."""
+    segs = np.zeros((small.shape[0], _kernels.MAXSEG, 2), np.int64)
+    nseg = np.zeros(small.shape[0], np.int64)
+    for i, r in enumerate(small != 0):
+        edges = np.flatnonzero(np.diff(np.r_[0, r.astype(np.int8), 0]))
+        for k, (lo, hi) in enumerate(edges.reshape(-1, 2)):
+            m = min(k, _kernels.MAXSEG - 1)
+            segs[i, m] = (lo if k < _kernels.MAXSEG else segs[i, m, 0], hi)
+        nseg[i] = min(len(edges) // 2, _kernels.MAXSEG)
+    return segs, nseg
+
+
+def _tile_spans(delta, exact=False):
+    """Per row of 8 × 8 tiles, the columns of the tiles holding δ > 0 (or exactly those columns)."""
+    H, W = delta.shape
+    tspan = np.empty((-(-H // 8), 2), np.int64)
+    for t in range(tspan.shape[0]):
+        cols = np.nonzero((delta[8 * t:8 * t + 8] > 0).any(axis=0))[0]
+        if not cols.size:
+            tspan[t] = (W, 0)
+        else:
+            tspan[t] = (cols[0], cols[-1] + 1) if exact else (cols[0] // 8 * 8, min(cols[-1] // 8 * 8 + 8, W))
+    return tspan
+
+
+def _run_optics(sensor, delta, tspan, small, wpre, sx, sy, window):
+    """The fused optics kernel on explicit inputs: ``(w, raw, diff, hist, image)``."""
+    cfg = sensor.cfg
+    H, W = delta.shape
+    sseg, snum = _runs_of(small)
+    k, oy, ox = window
+    w, raw, diff, image = (np.empty((H, W), t) for t in (np.float32, np.uint8, np.uint8, np.uint8))
+    hist = np.empty(256, np.int64)
+    lx, ly, lz = (float(v) for v in sensor.light_gray)
+    px, py = cfg.pixel_x_mm, cfg.pixel_y_mm
+    stretch = np.array([cfg.contrast_low_pct / 100, cfg.contrast_high_pct / 100, cfg.contrast_min_range])
+    _kernels.optics(delta, tspan, small, sseg, snum, wpre, sx, sy, 1 / (8 * px), 1 / (8 * py), lx, ly, lz,
+                    cfg.indent_gain_per_mm, sensor._bg_rows, sensor._bg_cols, sensor._noise_i16[k],
+                    1 / sensor.NOISE_SCALE, oy, ox, w, raw, diff, hist, stretch, image)
+    return w, raw, diff, hist, image
+
+
 def _optics(sensor, frame, T, full):
     """Re-run the fused optics kernel for ``frame``; ``full``: spreading given as a whole map, every pixel shaded."""
     cfg = sensor.cfg
@@ -139,72 +182,103 @@ def _optics(sensor, frame, T, full):
     delta = frame.penetration_mm
     coarse = cv2.resize(delta, (W // 4, H // 4), interpolation=cv2.INTER_AREA)
     small = sensor._blurred_coarse(coarse)
-    tspan = np.empty((H // 8, 2), np.int64)
-    for t in range(H // 8):  # the tiles that hold touching pixels
-        cols = np.nonzero((delta[8 * t:8 * t + 8] > 0).any(axis=0))[0]
-        tspan[t] = (cols[0] // 8 * 8, min(cols[-1] // 8 * 8 + 8, W)) if cols.size else (W, 0)
     up = _upsample4(small)
     wpre = np.maximum(delta, up) if full else np.zeros((0, 0), np.float32)
-    k, oy, ox = frame.noise_window
-    w, raw, diff = np.empty((H, W), np.float32), np.empty((H, W), np.uint8), np.empty((H, W), np.uint8)
-    hist = np.empty(256, np.int64)
-    lx, ly, lz = (float(v) for v in sensor.light_gray)
-    px, py = cfg.pixel_x_mm, cfg.pixel_y_mm
-    _kernels.optics(delta, tspan, small, wpre, T[2, 0] * cfg.shear_gain / (8 * px), T[2, 1] * cfg.shear_gain / (8 * py),
-                    1 / (8 * px), 1 / (8 * py), lx, ly, lz, cfg.indent_gain_per_mm, sensor.background_gray_minus_lz,
-                    sensor.noise_bank_gray[k], oy, ox, w, raw, diff, hist)
-    return w, raw, diff, hist, up
+    out = _run_optics(sensor, delta, _tile_spans(delta), small, wpre, T[2, 0] * cfg.shear_gain / (8 * cfg.pixel_x_mm),
+                      T[2, 1] * cfg.shear_gain / (8 * cfg.pixel_y_mm), frame.noise_window)
+    return (*out, up)
 
 
 @pytest.mark.parametrize("shear", [0.0, 0.02])
-def test_optics_spans_are_exact_at_sharp_isolated_contacts(sensor, shear):
+def test_optics_runs_are_exact_at_sharp_isolated_contacts(sensor, shear):
     """Isolated steep patches (no spreading), some at the frame's borders: skipping changes nothing."""
     H, W = 400, 700
     rng = np.random.default_rng(5)
-    lx, ly, lz = (float(v) for v in sensor.light_gray)
-    px, py = sensor.cfg.pixel_x_mm, sensor.cfg.pixel_y_mm
     for v0, u0 in [(0, 0), (390, 690), (0, 350), (200, 0), (123, 457), (37, 691)]:
         delta = np.zeros((H, W), np.float32)
         delta[v0:v0 + 10, u0:u0 + 9] = rng.uniform(0.05, 0.1, (10, 9)).astype(np.float32)[:H - v0, :W - u0]
-        tspan = np.empty((H // 8, 2), np.int64)
-        for t in range(H // 8):  # as tight as allowed: exactly the columns where δ > 0
-            cols = np.nonzero((delta[8 * t:8 * t + 8] > 0).any(axis=0))[0]
-            tspan[t] = (cols[0], cols[-1] + 1) if cols.size else (W, 0)
-        out = []
-        for wpre in (np.zeros((0, 0), np.float32), delta):  # spans, then every pixel
-            w, raw, diff = np.empty((H, W), np.float32), np.empty((H, W), np.uint8), np.empty((H, W), np.uint8)
-            hist = np.empty(256, np.int64)
-            _kernels.optics(delta, tspan, np.zeros((H // 4, W // 4), np.float32), wpre, shear, -shear,
-                            1 / (8 * px), 1 / (8 * py), lx, ly, lz, sensor.cfg.indent_gain_per_mm,
-                            sensor.background_gray_minus_lz, sensor.noise_bank_gray[0], 3, 4, w, raw, diff, hist)
-            out.append((w, raw, diff, hist))
-        for a, b in zip(*out, strict=True):
+        delta[(v0 + 40) % H, (u0 + 300) % W] = 0.08  # a second run in some rows
+        tspan = _tile_spans(delta, exact=True)  # as tight as allowed: exactly the columns where δ > 0
+        small = np.zeros((H // 4, W // 4), np.float32)
+        runs = _run_optics(sensor, delta, tspan, small, np.zeros((0, 0), np.float32), shear, -shear, (1, 3, 4))
+        every = _run_optics(sensor, delta, tspan, small, delta, shear, -shear, (1, 3, 4))  # every pixel
+        for a, b in zip(runs, every, strict=True):
             np.testing.assert_array_equal(a, b)
-        assert (out[0][2] > 30).sum() >= 20  # the patch and its edges show
+        assert (runs[2] > 30).sum() >= 20  # the patch and its edges show
+
+
+def test_optics_upsampling_runs_are_exact(sensor):
+    """A skirt in several runs per row, some reaching the borders: the runs give every pixel's value."""
+    H, W = 400, 700
+    small = np.zeros((H // 4, W // 4), np.float32)
+    rng = np.random.default_rng(2)
+    for i0, j0, h, w_ in [(0, 0, 5, 9), (30, 60, 12, 20), (31, 100, 8, 4), (60, 168, 40, 7), (95, 5, 5, 30)]:
+        small[i0:i0 + h, j0:j0 + w_] = rng.uniform(0.001, 0.05, (h, w_)).astype(np.float32)[:H // 4 - i0, :W // 4 - j0]
+    small[70:72, 3:170:12] = 0.02  # 14 runs in a row: more than MAXSEG, the last ones merged
+    delta = np.zeros((H, W), np.float32)
+    tspan = _tile_spans(delta)
+    runs = _run_optics(sensor, delta, tspan, small, np.zeros((0, 0), np.float32), 0.0, 0.0, (0, 0, 0))
+    every = _run_optics(sensor, delta, tspan, small, np.maximum(delta, _upsample4(small)), 0.0, 0.0, (0, 0, 0))
+    for a, b in zip(runs, every, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert (runs[0] > 0).mean() > 0.04 and (runs[0] == 0).mean() > 0.3
+
+
+def test_skirt_kernel_is_the_opencv_blur_with_its_floor(en01, location):
+    """``skirt`` = GaussianBlur × gain − floor, clamped at 0, to float rounding; its runs cover its non-zeros."""
+    from twin.sensor import SensorConfig
+
+    _, hm = en01
+    _, _, ideal = location
+    for floor in (0.0, 1e-4):
+        s = TactileSensor(SensorConfig(spread_floor_mm=floor))
+        f = s.render(hm, pose(ideal, dy=1.5, roll=0.5), None, noise_window=(0, 0, 0))  # dots at the top border
+        coarse = cv2.resize(f.penetration_mm, (175, 100), interpolation=cv2.INTER_AREA)
+        out, segs, nseg = np.empty_like(coarse), np.empty((100, _kernels.MAXSEG, 2), np.int64), np.empty(100, np.int64)
+        _kernels.skirt(coarse, s._kx, s._ky, s.cfg.spread_gain, floor, out, segs, nseg)
+        np.testing.assert_allclose(out, s._blurred_coarse(coarse), rtol=1e-5, atol=2e-7)
+        covered = np.zeros_like(out, bool)
+        for i in range(100):
+            for lo, hi in segs[i, :nseg[i]]:
+                covered[i, lo:hi] = True
+        np.testing.assert_array_equal(covered, out != 0)
+        if floor:
+            assert 0.2 < (out > 0).mean() < 0.5  # the floor ends the skirts ...
+        else:
+            assert (out > 0).mean() > 0.5  # ... which otherwise reach over most of the frame
+    # faint contacts in a row: more skirt runs than MAXSEG, the last ones merged into one that covers them
+    s = TactileSensor()
+    coarse = np.zeros((100, 175), np.float32)
+    coarse[50, 4:175:12] = 5e-3
+    out, segs, nseg = np.empty_like(coarse), np.empty((100, _kernels.MAXSEG, 2), np.int64), np.empty(100, np.int64)
+    _kernels.skirt(coarse, s._kx, s._ky, s.cfg.spread_gain, s.cfg.spread_floor_mm, out, segs, nseg)
+    nz = np.flatnonzero(out[50])
+    assert nseg[50] == _kernels.MAXSEG and np.count_nonzero(np.diff(nz) > 1) + 1 > _kernels.MAXSEG
+    assert segs[50, 0, 0] == nz[0] and segs[50, -1, 1] == nz[-1] + 1
 
 
 @pytest.mark.parametrize("tilted", [False, True])
 def test_optics_computes_only_where_it_matters_without_changing_a_pixel(en01, sensor, location, tilted):
-    """The fused kernel skips the columns where its inputs are zero; doing every pixel gives the same bits."""
+    """On a rendered frame: the runs give the same bits as every pixel; histogram and contrast are the plain ones."""
+    from twin.sensor import contrast_map
+
     _, hm = en01
     _, _, ideal = location
     T = pose(ideal, roll=0.3, pitch=-0.2) if tilted else ideal
     f = sensor.render(hm, T, np.random.default_rng(1))
-    w, raw, diff, hist, up = _optics(sensor, f, T, full=False)
-    w_all, raw_all, diff_all, hist_all, _ = _optics(sensor, f, T, full=True)
-    zero_cols = (w == 0).all(axis=0).sum()
-    assert (w == 0).mean() > 0.2 and (f.penetration_mm > 0).mean() < 0.1  # a sparse frame: skipping pays
-    np.testing.assert_array_equal(w, w_all)
-    np.testing.assert_array_equal(raw, raw_all)
-    np.testing.assert_array_equal(diff, diff_all)
-    np.testing.assert_array_equal(hist, hist_all)
+    w, raw, diff, hist, image, up = _optics(sensor, f, T, full=False)
+    every = _optics(sensor, f, T, full=True)
+    assert (w == 0).mean() > 0.4 and (f.penetration_mm > 0).mean() < 0.1  # a sparse frame: skipping pays
+    for a, b in zip((w, raw, diff, hist, image), every, strict=False):
+        np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(hist, np.bincount(diff.ravel(), minlength=256))
-    assert diff.max() > 100  # the dots stand out of the reference frame
-    if not tilted:  # w = max(δ, up₄(small)), up₄ OpenCV's INTER_LINEAR (to its rounding)
-        small = sensor._blurred_coarse(cv2.resize(f.penetration_mm, (175, 100), interpolation=cv2.INTER_AREA))
-        np.testing.assert_allclose(up, cv2.resize(small, (700, 400), interpolation=cv2.INTER_LINEAR), rtol=2e-6,
-                                   atol=1e-9)
-        assert zero_cols > 0 and (w > f.penetration_mm).mean() > 0.3  # the skirts spread beyond the contacts
+    cfg = sensor.cfg
+    np.testing.assert_array_equal(image, contrast_map(diff, cfg.contrast_low_pct, cfg.contrast_high_pct,
+                                                      cfg.contrast_min_range))
+    assert diff.max() > 100 and image.max() == 255  # the dots stand out of the reference frame
+    if not tilted:  # the frame's own w: max(δ, up₄(skirt)), to the skirt kernel's rounding
+        np.testing.assert_allclose(f.depth_mm, np.maximum(f.penetration_mm, up), rtol=1e-5, atol=2e-7)
+        assert (f.depth_mm > f.penetration_mm).mean() > 0.2  # the skirts spread beyond the contacts
 
 
 @pytest.mark.parametrize("case", ["noisy", "flat", "two_levels", "dark_with_bright_dots"])

@@ -1,16 +1,18 @@
 """Compiled per-pixel kernels of the tactile sensor model (numba, one thread, no fastmath).
 
-Each kernel fuses the element-wise steps of one stage of :mod:`twin.sensor` into a single pass over
-the 700 × 400 frame, so that a frame costs a handful of passes instead of some thirty OpenCV/numpy
-calls. The mathematics is the one documented in :mod:`twin.sensor`; the stencils are OpenCV's
-(3 × 3 Sobel, ``BORDER_REFLECT_101``), images are rounded to nearest and saturated to 0..255 like
-``cv2.convertScaleAbs``. Compiled code is cached on disk (``cache=True``), so only the first process
-on a machine pays the compilation (seconds).
+A frame is four calls: :func:`penetration`, :func:`skirt` (the spreading's blur on the coarse grid),
+:func:`optics` (spreading, shear, shading, quantisation, histogram and :func:`contrast`, pipelined
+over the rows) and :func:`take_tiles`. The mathematics is the one documented in :mod:`twin.sensor`;
+the stencils are OpenCV's (3 × 3 Sobel, ``BORDER_REFLECT_101``), images are rounded to nearest and
+saturated to 0..255 like ``cv2.convertScaleAbs``. Compiled code is cached on disk (``cache=True``),
+so only the first process on a machine pays the compilation (≈ 20 s).
 
-Penetration is sparse (a few per cent of the pixels touch a dot), so :func:`penetration` skips
-16 × 16 super-tiles, then 8 × 8 tiles, that provably cannot touch the plate: the highest elevation
-under the footprint, read from the height map's block maxima, plus the deepest gel-plane point of
-the tile is ≤ 0.
+The work follows the contact, which is sparse: :func:`penetration` skips 16 × 16 super-tiles, then
+8 × 8 tiles, that provably cannot touch the plate (the highest elevation under the footprint, read
+from the height map's block maxima, plus the deepest gel-plane point of the tile is ≤ 0); the skirt
+is computed within reach of the touching blocks and ends at its floor; each row stage of
+:func:`optics` computes only the runs of columns where its inputs are not all zero. The runs are
+exact: computing every pixel gives the same bits (tested).
 """
 
 from __future__ import annotations

@@ -46,10 +46,15 @@ The model, step by step (each step is a documented, configurable physical effect
 
 Everything random comes from the ``numpy.random.Generator`` passed to :meth:`TactileSensor.render`.
 
-Implementation: steps 1, 3 and 4 (with the quantisation and the histogram of step 5) run as compiled,
-single-threaded per-pixel kernels (:mod:`twin._kernels`, numba); penetration skips the tiles that
-provably cannot touch the plate. The OpenCV formulation (:meth:`TactileSensor.luminance_images`) is
-the reference the kernels are tested against, and the path taken with markers.
+Implementation: every step of the paper's image runs as compiled, single-threaded kernels
+(:mod:`twin._kernels`, numba): penetration (skipping the tiles that provably cannot touch the
+plate), the skirt on the coarse grid (only within reach of the contacts), then one row-pipelined
+pass for spreading, shear, optics, quantisation and histogram that computes only the runs of
+columns where the gel is displaced, and the contrast mapping. The OpenCV formulation
+(:meth:`TactileSensor._spread`, :meth:`TactileSensor.luminance_images`) is the reference the
+kernels are tested against, and the path taken with markers. The grey background is separable
+(vignetting of r² = x² + y²), and the luminance noise bank is stored in int16 steps of 1/1024 grey
+level (the same values on both paths).
 """
 
 from __future__ import annotations
@@ -204,7 +209,9 @@ class TactileSensor:
 
     Camera noise is drawn as a random window of a bank of pre-drawn Gaussian frames (seeded by
     ``noise_seed``), so that a frame costs a slice instead of 840 k fresh normal samples; which
-    bank and which window comes from the ``rng`` passed to :meth:`render`.
+    bank and which window comes from one draw of the ``rng`` passed to :meth:`render`.
+
+    A sensor renders one frame at a time (it keeps per-frame scratch arrays); use one per thread.
     """
 
     NOISE_BANKS = 4

@@ -282,7 +282,7 @@ def _merge(iv, n, grow, lo, hi, out):  # pragma: no cover - compiled
 def skirt(coarse, kx, ky, gain, floor, out, segs, nseg):  # pragma: no cover - compiled
     """The gel's elastic skirt on the coarse grid: ``out = max(gain·(G ∗ coarse) − floor, 0)``.
 
-    ``G``: the separable kernel ``kx`` (along columns) ⊗ ``ky`` (along rows), odd lengths, with
+    ``G``: the separable kernel ``kx`` (along columns) ⊗ ``ky`` (along rows), float32, odd lengths, with
     OpenCV's BORDER_REPLICATE; ``segs`` / ``nseg`` (``(h, MAXSEG, 2)`` / ``(h,)``) receive each row's
     non-zero runs. ``coarse`` is sparse (the contacts), so both passes work only within reach of
     its non-zero entries: elsewhere every product is zero. Each pass is a sum of shifted rows, so it
@@ -294,7 +294,7 @@ def skirt(coarse, kx, ky, gain, floor, out, segs, nseg):  # pragma: no cover - c
     tlo = np.full(h, w, np.int64)  # tmp row i is zero outside [tlo, thi)
     thi = np.zeros(h, np.int64)
     pad = np.empty(w + 2 * rx, np.float32)
-    fk = kx.astype(np.float32)
+    fk, gk = kx, ky  # float32 taps (TactileSensor._skirt_kernels)
     for i in range(h):  # along the rows
         c = coarse[i]
         lo = 0
@@ -316,7 +316,6 @@ def skirt(coarse, kx, ky, gain, floor, out, segs, nseg):  # pragma: no cover - c
             src, q = pad[a + k:b + k], fk[k]
             for j in range(b - a):
                 t[j] += q * src[j]
-    gk = ky.astype(np.float32)
     fg, ff, zero = np.float32(gain), np.float32(floor), np.float32(0.0)
     for i in range(h):  # along the columns
         o = out[i]

@@ -251,8 +251,6 @@ class TactileSensor:
         self.background_gray_minus_lz = np.ascontiguousarray(self._bg_rows[:, None] - self._bg_cols[None, :])
         self._light_gray = tuple(float(v) for v in self.light_gray)
         self._indent_gain = float(cfg.indent_gain_per_mm)
-        self.xs_full = np.ascontiguousarray(np.broadcast_to(self.xs, (H, W)))
-        self.ys_full = np.ascontiguousarray(np.broadcast_to(self.ys, (H, W)))
         self.marker_dim = None if self.marker_mask is None else (1.0 - 0.7 * self.marker_mask)
         bank_rng = np.random.default_rng(noise_seed)
         shape = (self.NOISE_BANKS, H + self.NOISE_PAD, W + self.NOISE_PAD)

@@ -1,20 +1,29 @@
-"""Reading benchmarks (JSON): reconstruction ms per line and closed-loop locations/s per strategy.
+"""Reading benchmarks (JSON): reconstruction ms per line, lockstep vs line-by-line, and the full reading run.
 
-    .venv/bin/python -m benchmarks.read [--policy outputs/train/policy.pt] [--lines 2]
+    .venv/bin/python -m benchmarks.read [--policy outputs/pipeline/train/policy.pt] [--lines 2] [--jobs 1,2]
 
 * ``reconstruct_ms_per_line``: fusion + refinement + cell organisation + decoding of one line's
   retained set (en06 line 0, ideal contacts), median of repeats (target ≤ 20 ms).
-* ``closed_loop``: trajectory locations per second of each strategy on ``--lines`` lines of en06,
-  including presses, policy inference and the inspector (a randomly initialised policy when no
-  checkpoint is given: speed does not depend on the weights).
+* ``lockstep``: en06's first ``--lines`` lines read with the four policy strategies, measured side by
+  side in one process: line by line with batch-1 policy calls (the loop before batching) against
+  all lines in lockstep with the policy's fixed batches (:func:`learn.closed_loop.loop.read_lines`).
+* ``reading``: ``braille-read`` as the main job runs it (all five strategies, the ten online plates,
+  figures and recordings), in a fresh process per ``--jobs`` value, wall time from the command
+  line; target ≤ 120 s on 2 cores.
+
+Without a checkpoint the policy is randomly initialised: it never accepts, so every location takes
+``t_max`` presses (slower than a trained policy); pass the main job's ``policy.pt`` for the real mix.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -25,50 +34,105 @@ import torch  # noqa: E402
 
 from learn import checkpoint  # noqa: E402
 from learn.closed_loop.config import ReadAppConfig  # noqa: E402
-from learn.closed_loop.loop import ReadConfig, read_line  # noqa: E402
+from learn.closed_loop.loop import LineJob, ReadConfig, read_line, read_lines  # noqa: E402
 from learn.closed_loop.policy import Policy  # noqa: E402
 from learn.closed_loop.reconstruction import reconstruct_line  # noqa: E402
-from learn.closed_loop.strategies import make_strategy, strategy_names  # noqa: E402
+from learn.closed_loop.strategies import make_strategy  # noqa: E402
 from learn.model import MultiHeadPolicy  # noqa: E402
 from plates.builder import corpus_plate  # noqa: E402
 from twin.perturbation import PerturbationConfig  # noqa: E402
 from twin.world import TwinWorld  # noqa: E402
+
+POLICY_STRATEGIES = ("single", "retry", "position", "full")
+
+
+def _checkpoint(path: str | None, tmp: Path) -> str:
+    if path:
+        return path
+    m = MultiHeadPolicy(5, pretrained=None)
+    checkpoint.save(tmp / "random.pt", {"components": ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"],
+                                        "input_size": [224, 128], "s": [0.3] * 5, "model": m.state_dict()})
+    return str(tmp / "random.pt")
+
+
+def _lockstep(ck: dict, lines: int) -> dict:
+    plate, hm = corpus_plate("en06")
+    out = {}
+    with TwinWorld(perturbation=PerturbationConfig(), rng=np.random.default_rng(0)) as w:
+        w.place_plate(plate, hm)
+        policy = Policy(ck, batch_size=1)  # the loop before batching: one image per call
+        n, t0 = 0, time.perf_counter()
+        for s in POLICY_STRATEGIES:
+            reader = make_strategy(s, policy)
+            for j in range(lines):
+                w.rng = np.random.default_rng([j, 11])
+                w.reset_robot()
+                n += len(read_line(w, plate, j, reader, ReadConfig(), np.random.default_rng([j, 13])).retained)
+        out["line_by_line_batch1"] = {"locations": n, "locations_per_s": round(n / (time.perf_counter() - t0), 2)}
+        policy = Policy(ck, batch_size=8)
+        jobs = [LineJob(w, plate, j, make_strategy(s, policy), np.random.default_rng([j, 11]),
+                        np.random.default_rng([j, 13])) for s in POLICY_STRATEGIES for j in range(lines)]
+        t0 = time.perf_counter()
+        read_lines(jobs, ReadConfig())
+        n = sum(len(j.reading.retained) for j in jobs)
+        out["lockstep_batch8"] = {"locations": n, "locations_per_s": round(n / (time.perf_counter() - t0), 2)}
+    out["speedup"] = round(out["lockstep_batch8"]["locations_per_s"] / out["line_by_line_batch1"]["locations_per_s"], 2)
+    return out
+
+
+def _reading(policy: str, jobs: int, out: Path) -> dict:
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "learn.closed_loop", f"policy={policy}", f"out_dir={out}",
+                           f"jobs={jobs}", "progress=false", f"hydra.run.dir={out}/.hydra-run"],
+                          capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"braille-read failed:\n{proc.stderr[-3000:]}")
+    table = json.loads((out / "table2.json").read_text())
+    return {"wall_s": round(wall, 1), "reading_s": table["seconds"]["reading"],
+            "locations": sum(m["n_locations"] for m in table["strategies"].values()),
+            "presses": round(sum(m["attempts_per_location"] * m["n_locations"] for m in table["strategies"].values())),
+            "table2": {k: [m["tactile_quality"], m["reconstruction"]["all"], m["line_accuracy"]]
+                       for k, m in table["strategies"].items()}}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default=None)
     parser.add_argument("--lines", type=int, default=2)
+    parser.add_argument("--jobs", default="2", help="comma-separated jobs= values for the full reading run")
+    parser.add_argument("--skip-reading", action="store_true")
     args = parser.parse_args()
-    plate, hm = corpus_plate("en06")
-    if args.policy:
-        policy = Policy(checkpoint.load(args.policy))
-    else:
-        m = MultiHeadPolicy(5)
-        policy = Policy({"components": ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"], "input_size": [224, 128],
-                         "s": [0.3] * 5, "model": m.state_dict()})
-    cfg = ReadAppConfig(plates=["en06"])
-    out = {"benchmark": "read", "threads": torch.get_num_threads(), "closed_loop": {}}
-    with TwinWorld(perturbation=PerturbationConfig(), rng=np.random.default_rng(0)) as w:
-        w.place_plate(plate, hm)
-        reading = read_line(w, plate, 0, make_strategy("oracle"), ReadConfig(), np.random.default_rng(0))
-        times = []
-        for _ in range(10):
-            t0 = time.perf_counter()
-            lr = reconstruct_line(w, plate, reading, cfg)
-            times.append(time.perf_counter() - t0)
-        out["reconstruct_ms_per_line"] = round(statistics.median(times) * 1000, 2)
-        out["reconstruct_exact"] = lr.exact
-        out["reconstruct_target_ms"] = 20
-        for strategy in strategy_names():
-            n, t0 = 0, time.perf_counter()
-            reader = make_strategy(strategy, policy)
-            for j in range(args.lines):
-                r = read_line(w, plate, j, reader, ReadConfig(), np.random.default_rng(j))
-                n += len(r.retained)
-            dt = time.perf_counter() - t0
-            out["closed_loop"][strategy] = {"locations": n, "locations_per_s": round(n / dt, 2)}
-    print(json.dumps(out, indent=1))
+    result = {"benchmark": "read", "cpus": os.cpu_count(), "threads": torch.get_num_threads(),
+              "policy": args.policy or "random initialisation"}
+    with tempfile.TemporaryDirectory() as tmp:
+        ck_path = _checkpoint(args.policy, Path(tmp))
+        ck = checkpoint.load(ck_path)
+        plate, hm = corpus_plate("en06")
+        cfg = ReadAppConfig(plates=["en06"])
+        with TwinWorld(perturbation=PerturbationConfig(), rng=np.random.default_rng(0)) as w:
+            w.place_plate(plate, hm)
+            reading = read_line(w, plate, 0, make_strategy("oracle"), ReadConfig(), np.random.default_rng(0))
+            times = []
+            for _ in range(10):
+                t0 = time.perf_counter()
+                lr = reconstruct_line(w, plate, reading, cfg)
+                times.append(time.perf_counter() - t0)
+        result["reconstruct_ms_per_line"] = round(statistics.median(times) * 1000, 2)
+        result["reconstruct_exact"] = lr.exact
+        result["reconstruct_target_ms"] = 20
+        result["lockstep"] = _lockstep(ck, args.lines)
+        if not args.skip_reading:
+            result["reading"] = {f"jobs={j}": _reading(ck_path, int(j), Path(tmp) / f"read{j}")
+                                 for j in args.jobs.split(",")}
+            runs = result["reading"].values()
+            default = f"jobs={ReadAppConfig().jobs}"
+            if default in result["reading"]:
+                result["reading_target"] = {"wall_s": 120, "at": default,
+                                            "met": result["reading"][default]["wall_s"] <= 120}
+            tables = [r["table2"] for r in runs]
+            result["reading_same_table2_for_every_jobs"] = all(t == tables[0] for t in tables)
+    print(json.dumps(result, indent=1))
 
 
 if __name__ == "__main__":

@@ -251,6 +251,10 @@ class TwinWorld:
         """Put the arm back at its rest pose (every demonstration group starts from here)."""
         self._set_joints(np.array(self.cfg.rest_pose_rad))
 
+    def set_joint_positions(self, q: np.ndarray) -> None:
+        """Put the arm at joint angles ``q`` (7, rad) at rest: the state a press leaves it in."""
+        self._set_joints(np.asarray(q, dtype=float))
+
     def joint_positions(self) -> np.ndarray:
         """Current joint angles (7, rad)."""
         return np.array([s[0] for s in pb.getJointStates(self.robot, range(N_JOINTS), physicsClientId=self.client)])

@@ -27,6 +27,7 @@ class ReadAppConfig(TwinRunConfig):
     plates: list[str] = field(default_factory=lambda: list(ONLINE))
     lines: list[int] = field(default_factory=lambda: [0, 1, 2, 3])
     figures: bool = True
+    jobs: int = 2  # worker processes the plates are shared out over (the result does not depend on it)
     read: ReadConfig = field(default_factory=ReadConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
@@ -40,6 +41,10 @@ class ReadAppConfig(TwinRunConfig):
             raise ValueError(f"strategies={list(self.strategies)}: allowed {strategy_names()}")
         if not self.plates:
             raise ValueError("plates=[]: name at least one plate")
+        if not 1 <= self.jobs <= 64:
+            raise ValueError(f"jobs={self.jobs}: need 1..64 worker processes")
+        if not self.lines or len(set(self.lines)) != len(self.lines):
+            raise ValueError(f"lines={list(self.lines)}: need at least one line, each once")
         unknown = [p for p in self.plates if p not in corpus()] if self.plate_dir is None else []
         if unknown:
             raise ValueError(f"plates={list(self.plates)}: unknown {unknown}; corpus plates are {list(corpus())} "

@@ -19,15 +19,27 @@ policy at all, ``retry``'s only through when it stops.
 
 What a strategy decides (how many presses, q̂ and Δû of a press, which part of Δû is applied) is
 its object's (:mod:`learn.closed_loop.strategies`); the loop is the same for all of them.
+
+**Lockstep.** Algorithm 1 for a line is written once, as a generator (:func:`line_reader`) that
+presses and then *yields* the press to be judged, receiving ``(q̂, Δû)`` back. :func:`read_line`
+drives one line; :func:`read_lines` drives many lines (of many plates and strategies) in lockstep,
+judging each round's pending presses with one batched policy call. A line's state between its steps
+is its own: the robot's joint angles and noise stream (restored into its world before each step) and
+its disturbance stream (inside the generator), so a line's presses do not depend on which lines are
+read beside it. The policy evaluates images in fixed-size, zero-padded batches
+(:meth:`learn.closed_loop.policy.Policy.batch`), whose per-image result does not depend on the
+batch's other images; hence batched and line-by-line reading give the same retained sets bit for
+bit (tested).
 """
 
 from __future__ import annotations
 
+from collections.abc import Generator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from learn.closed_loop.strategies import Location, Strategy
+from learn.closed_loop.strategies import Location, Strategy, judge
 from plates.layout import Plate
 from twin.contact import ideal_T_PS, nominal_trajectory, perturbed_pose
 from twin.inspector import Inspection
@@ -44,10 +56,13 @@ class ReadConfig:
     t_max: int = 3
     max_step_mm: float = 1.5
     max_step_deg: float = 1.5
+    batch_size: int = 8  # the policy's fixed evaluation batch (zero-padded; see learn.closed_loop.policy)
 
     def __post_init__(self) -> None:
         if not 0 < self.tau_q < 1 or not 1 <= self.t_max <= 20:
             raise ValueError(f"read: need 0 < tau_q < 1 and 1 <= t_max <= 20; got {self.tau_q}, {self.t_max}")
+        if not 1 <= self.batch_size <= 1024:
+            raise ValueError(f"read.batch_size={self.batch_size}: need 1..1024")
 
 
 @dataclass
@@ -79,12 +94,25 @@ def _bounded(step: np.ndarray, cfg: ReadConfig) -> np.ndarray:
     return np.clip(step, -lim, lim)
 
 
-def read_line(world: TwinWorld, plate: Plate, line: int, strategy: Strategy, cfg: ReadConfig,
-              rng: np.random.Generator) -> LineReading:
-    """Scan one line with a strategy; returns the retained set.
+@dataclass
+class Query:
+    """A press the loop wants judged, and what the strategy needs to judge it."""
 
-    ``rng`` draws the line's press disturbances only (the robot's own noise uses ``world.rng``); the
-    trajectory is ``world.window``'s, the ideal contact ``world.contact``'s.
+    world: TwinWorld
+    press: PressResult
+    loc: Location
+
+
+Answer = tuple[float, np.ndarray]  # (q̂, Δû (6,) mm/deg)
+
+
+def line_reader(world: TwinWorld, plate: Plate, line: int, strategy: Strategy, cfg: ReadConfig,
+                rng: np.random.Generator) -> Generator[Query, Answer, LineReading]:
+    """Algorithm 1 for one line, as a generator; its value (``StopIteration.value``) is the retained set.
+
+    It yields each press as a :class:`Query` and is sent that press's ``(q̂, Δû)``. ``rng`` draws the
+    line's press disturbances only (the robot's own noise uses ``world.rng``); the trajectory is
+    ``world.window``'s, the ideal contact ``world.contact``'s.
     """
     out = LineReading(plate.plate_id, line)
     offset = np.zeros(6)  # inherited: the corrections of the accepted contacts so far (B's pose coordinates)
@@ -104,7 +132,7 @@ def read_line(world: TwinWorld, plate: Plate, line: int, strategy: Strategy, cfg
                 res = world.press(u)  # checks the safety envelope before any motion
             except (UnsafeContactError, IKError):
                 break
-            q_hat, du = strategy.assess(world, res, loc)
+            q_hat, du = yield Query(world, res, loc)
             tries.append((q_hat, res, u.copy()))
             if q_hat >= cfg.tau_q:
                 accepted = True
@@ -121,6 +149,71 @@ def read_line(world: TwinWorld, plate: Plate, line: int, strategy: Strategy, cfg
         out.retained.append(Retained(line, k, res.frame.image, res.T_BS_measured, res.T_PS_true, q_hat, accepted,
                                      len(tries), insp))
     return out
+
+
+def read_line(world: TwinWorld, plate: Plate, line: int, strategy: Strategy, cfg: ReadConfig,
+              rng: np.random.Generator) -> LineReading:
+    """Scan one line with a strategy, press by press; returns the retained set (see :func:`line_reader`)."""
+    gen = line_reader(world, plate, line, strategy, cfg, rng)
+    try:
+        query = next(gen)
+        while True:
+            query = gen.send(judge(strategy, [query])[0])
+    except StopIteration as stop:
+        return stop.value
+
+
+@dataclass
+class LineJob:
+    """One line to read in lockstep: its world (with the plate placed), strategy, and its own streams."""
+
+    world: TwinWorld
+    plate: Plate
+    line: int
+    strategy: Strategy
+    robot_rng: np.random.Generator  # becomes ``world.rng`` while this line presses
+    disturbance_rng: np.random.Generator
+    joints: np.ndarray | None = None  # the arm's joint angles after this line's last press (rest pose at first)
+    reading: LineReading | None = None  # set when the line is done
+
+
+def read_lines(jobs: Sequence[LineJob], cfg: ReadConfig, on_done=None) -> None:
+    """Read every job's line in lockstep; fills ``job.reading``.
+
+    Each round advances every unfinished line by one press; the round's presses are then judged,
+    grouped by strategy class and policy (:func:`learn.closed_loop.strategies.judge`), so a policy
+    sees one batch per round. Before a line steps, its world gets back that line's robot state
+    (joint angles, noise stream). ``on_done(job)`` is called as each line finishes.
+    """
+    gens, answers = {}, {}
+    for i, job in enumerate(jobs):
+        job.world.reset_robot()
+        job.joints = job.world.joint_positions()
+        gens[i] = line_reader(job.world, job.plate, job.line, job.strategy, cfg, job.disturbance_rng)
+        answers[i] = None  # send(None) starts a generator
+    while gens:
+        queries: dict[int, Query] = {}
+        for i, gen in list(gens.items()):
+            job = jobs[i]
+            job.world.rng = job.robot_rng
+            job.world.set_joint_positions(job.joints)
+            try:
+                queries[i] = gen.send(answers[i])
+            except StopIteration as stop:
+                job.reading = stop.value
+                del gens[i]
+                if on_done is not None:
+                    on_done(job)
+            finally:
+                job.joints = job.world.joint_positions()
+        answers = {}
+        groups: dict[tuple, list[int]] = {}
+        for i in queries:
+            s = jobs[i].strategy
+            groups.setdefault(s.batch_key(), []).append(i)
+        for idx in groups.values():
+            for i, a in zip(idx, judge(jobs[idx[0]].strategy, [queries[i] for i in idx]), strict=True):
+                answers[i] = a
 
 
 def estimated_T_PS(world: TwinWorld, T_BS_measured: np.ndarray) -> np.ndarray:

@@ -22,6 +22,28 @@ from twin.world import TwinWorld
 
 
 @dataclass
+class LineScore:
+    """What Table II needs of a line: its cells, decoded text and its retained locations' verdicts (small)."""
+
+    plate_id: str
+    language: str
+    line: int
+    truth: list[int]
+    read: list[int]
+    text: str
+    truth_text: str
+    acceptable: list[bool]  # per retained location: the inspector's verdict on the kept image
+    accepted: list[bool]  # per retained location: q̂ reached τq
+    attempts: list[int]  # per retained location: presses made
+    llm_text: str | None = None
+
+    @property
+    def exact(self) -> bool:
+        """Cells match the plate line exactly."""
+        return self.read == self.truth
+
+
+@dataclass
 class LineResult:
     """Reconstruction of one line."""
 
@@ -43,6 +65,13 @@ class LineResult:
     def exact(self) -> bool:
         """Cells match the plate line exactly."""
         return self.read == self.truth
+
+    def score(self) -> LineScore:
+        """The line's Table II record."""
+        r = self.reading.retained
+        return LineScore(self.plate_id, self.language, self.line, list(self.truth), list(self.read), self.decoded.text,
+                         self.truth_text, [x.inspection.acceptable for x in r], [x.accepted for x in r],
+                         [x.attempts for x in r], self.llm_text)
 
 
 def reconstruct_line(world: TwinWorld, plate: Plate, reading: LineReading, cfg: ReadAppConfig) -> LineResult:

@@ -2,21 +2,23 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from learn.closed_loop.reconstruction import LineResult
+from learn.closed_loop.reconstruction import LineResult, LineScore
 from reconstruct.cells import cell_boxes
 from reconstruct.metrics import PAPER_TABLE2, cell_matches, pct
 
 
-def strategy_metrics(results: list[LineResult]) -> dict:
-    """Table II numbers of one strategy."""
-    retained = [r for lr in results for r in lr.reading.retained]
-    ok = sum(1 for r in retained if r.inspection.acceptable)
-    attempts = sum(r.attempts for r in retained)
+def strategy_metrics(results: Sequence[LineScore | LineResult]) -> dict:
+    """Table II numbers of one strategy, from its lines' scores (or results)."""
+    results = [lr.score() if isinstance(lr, LineResult) else lr for lr in results]
+    n_retained = sum(len(lr.attempts) for lr in results)
+    ok = sum(sum(lr.acceptable) for lr in results)
+    attempts = sum(sum(lr.attempts) for lr in results)
     rec = {}
     for lang in ("zh", "en"):
         c = t = 0
@@ -27,15 +29,15 @@ def strategy_metrics(results: list[LineResult]) -> dict:
         rec[lang] = (c, t)
     all_c, all_t = rec["zh"][0] + rec["en"][0], rec["zh"][1] + rec["en"][1]
     en_lines = [lr for lr in results if lr.language == "en"]
-    text_ok = pct(sum(1 for lr in en_lines if lr.decoded.text == lr.truth_text), len(en_lines))
+    text_ok = pct(sum(1 for lr in en_lines if lr.text == lr.truth_text), len(en_lines))
     return {
-        "attempts_per_location": round(attempts / max(len(retained), 1), 3),
-        "tactile_quality": pct(ok, len(retained)),
+        "attempts_per_location": round(attempts / max(n_retained, 1), 3),
+        "tactile_quality": pct(ok, n_retained),
         "reconstruction": {"zh": pct(*rec["zh"]), "en": pct(*rec["en"]), "all": pct(all_c, all_t)},
         "line_accuracy": pct(sum(lr.exact for lr in results), len(results)),
-        "n_locations": len(retained),
+        "n_locations": n_retained,
         "n_lines": len(results),
-        "accepted_locations": sum(r.accepted for r in retained),
+        "accepted_locations": sum(sum(lr.accepted) for lr in results),
         "english_text_accuracy": text_ok,
     }
 

@@ -1,10 +1,12 @@
 """Reading strategies: how the closed loop judges a press and what it changes before the next one.
 
-A strategy is a small object behind one registry. The loop (:func:`learn.closed_loop.loop.read_line`)
+A strategy is a small object behind one registry. The loop (:func:`learn.closed_loop.loop.line_reader`)
 asks it three things: how many presses a location may take (:meth:`Strategy.max_attempts`), the
-quality and correction of a press (:meth:`Strategy.assess`: ``(q̂, Δû)``, Δû in mm/deg over
-``[x, y, z, roll, pitch, yaw]``), and which part of Δû to apply (:meth:`Strategy.step`). The
-paper's four strategies and the twin's upper bound:
+quality and correction of a press (``(q̂, Δû)``, Δû in mm/deg over ``[x, y, z, roll, pitch, yaw]``:
+the policy on the tactile image, or the strategy's own :meth:`Strategy.assess`), and which part of Δû
+to apply (:meth:`Strategy.step`). Presses judged by the policy are batched across the lines read in
+lockstep (:func:`judge`); a strategy that overrides :meth:`Strategy.assess` judges its presses one by
+one. The paper's four strategies and the twin's upper bound:
 
 ============ ======================================================================================
 ``single``   one press per location (Tmax = 1); the policy's q̂ is only reported
@@ -38,7 +40,7 @@ from plates.layout import Plate
 from twin.kinematics import matrix_to_pose, pose_delta
 from twin.world import PressResult, TwinWorld
 
-PolicyFn = Callable[[np.ndarray], tuple[float, np.ndarray]]  # image → (q̂, Δû (6,) mm/deg)
+PolicyFn = Callable[[np.ndarray], tuple[float, np.ndarray]]  # image → (q̂, Δû (6,) mm/deg); may have .batch
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,28 @@ class Strategy:
         out = np.zeros(6)
         out[:self.applied] = du[:self.applied]
         return out
+
+    @property
+    def judged_by_policy(self) -> bool:
+        """Whether a press's ``(q̂, Δû)`` is the policy's on its image (so it can be batched)."""
+        return self.needs_policy and type(self).assess is Strategy.assess
+
+    def batch_key(self) -> tuple:
+        """Presses with equal keys are judged in one call: one policy's, or one strategy's own."""
+        return ("policy", id(self.policy)) if self.judged_by_policy else ("strategy", id(self))
+
+
+def policy_answers(policy: PolicyFn, images: list[np.ndarray]) -> list[tuple[float, np.ndarray]]:
+    """A policy on many images: its ``batch`` where it has one, else image by image."""
+    batch = getattr(policy, "batch", None)
+    return list(batch(images)) if batch is not None else [policy(im) for im in images]
+
+
+def judge(strategy: Strategy, queries: list) -> list[tuple[float, np.ndarray]]:
+    """``(q̂, Δû)`` of each query (:class:`learn.closed_loop.loop.Query`) by ``strategy``."""
+    if strategy.judged_by_policy:
+        return policy_answers(strategy.policy, [q.press.frame.image for q in queries])
+    return [strategy.assess(q.world, q.press, q.loc) for q in queries]
 
 
 _REGISTRY: dict[str, type[Strategy]] = {}

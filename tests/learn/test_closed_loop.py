@@ -198,3 +198,98 @@ def test_braille_read_reads_a_plate_of_ones_own(tmp_path):
     assert not (tmp_path / "read2" / "retained").exists()
     with pytest.raises(ValueError, match="plate_dir=<braille-plates out_dir>"):
         ReadAppConfig(plates=["mysign"])
+
+
+def _random_checkpoint(path):
+    """A randomly initialised policy checkpoint (small input), as braille-train would save it."""
+    import torch
+
+    from learn import checkpoint
+    from learn.model import MultiHeadPolicy
+
+    torch.manual_seed(3)
+    m = MultiHeadPolicy(5, pretrained=None)
+    checkpoint.save(path, {"components": ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"], "input_size": [112, 64],
+                           "s": [0.4, 0.4, 0.1, 0.3, 0.3], "model": m.state_dict()})
+    return path
+
+
+def test_a_policy_answer_does_not_depend_on_the_batch_beside_it(tmp_path):
+    """Fixed, zero-padded batches: an image's (q̂, Δû) is the same alone, in any position, beside any images."""
+    from learn import checkpoint
+    from learn.closed_loop.policy import Policy
+
+    ck = checkpoint.load(_random_checkpoint(tmp_path / "p.pt"))
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 256, (400, 700), dtype=np.uint8) for _ in range(7)]
+    policy = Policy(ck, batch_size=4)
+    alone = [policy(im) for im in images]
+    together = policy.batch(images)
+    reversed_ = policy.batch(images[::-1])[::-1]
+    for (qa, da), (qb, db), (qc, dc) in zip(alone, together, reversed_, strict=True):
+        assert qa == qb == qc and np.array_equal(da, db) and np.array_equal(da, dc)
+    assert len({q for q, _ in alone}) == 7 and np.all(alone[0][1][5] == 0)  # distinct answers; yaw not learned
+    with pytest.raises(ValueError, match="batch_size"):
+        ReadConfig(batch_size=0)
+
+
+def test_lockstep_reading_gives_the_line_by_line_retained_sets_bit_for_bit(en01, tmp_path):
+    """Many lines and strategies in one world, judged in shared batches = each line read alone."""
+    from learn import checkpoint
+    from learn.closed_loop.loop import LineJob, read_lines
+    from learn.closed_loop.policy import Policy
+
+    plate, hm = en01
+    policy = Policy(checkpoint.load(_random_checkpoint(tmp_path / "p.pt")), batch_size=4)
+    pert = PerturbationConfig(press=PressPerturbationConfig(depth_mm=0.1, roll_deg=0.3, pitch_deg=0.3, x_mm=0.3,
+                                                            y_mm=0.3))
+    cfg = ReadConfig(t_max=2)
+    names = ("single", "retry", "full", "oracle")
+    with TwinWorld(perturbation=pert, rng=np.random.default_rng(0)) as w:
+        w.place_plate(plate, hm)
+        alone = {}
+        for s in names:
+            for j in (0, 3):
+                w.rng = np.random.default_rng([j, 11])
+                w.reset_robot()
+                alone[s, j] = read_line(w, plate, j, make_strategy(s, policy), cfg, np.random.default_rng([j, 13]))
+        jobs = [LineJob(w, plate, j, make_strategy(s, policy), np.random.default_rng([j, 11]),
+                        np.random.default_rng([j, 13])) for s in names for j in (0, 3)]
+        finished = []
+        read_lines(jobs, cfg, on_done=lambda job: finished.append((job.strategy.name, job.line)))
+    assert sorted(finished) == sorted(alone)
+    presses = 0
+    for job in jobs:
+        a, b = alone[job.strategy.name, job.line].retained, job.reading.retained
+        assert len(a) == len(b) >= 9
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x.image, y.image) and np.array_equal(x.T_BS_measured, y.T_BS_measured)
+            assert (x.q_hat, x.attempts, x.accepted) == (y.q_hat, y.attempts, y.accepted)
+            presses += x.attempts
+    assert presses > len(jobs) * 9 * 1.3  # retries happened: the lines really ran out of step
+
+
+@pytest.mark.slow
+def test_a_reading_run_does_not_depend_on_its_worker_processes(tmp_path):
+    """jobs=1 and jobs=2: the same Table II, byte-identical retained sets, one complete recording per strategy."""
+    from learn.closed_loop.run import run_reading
+
+    ck = _random_checkpoint(tmp_path / "p.pt")
+    tables = {}
+    for jobs in (1, 2):
+        cfg = ReadAppConfig(policy=str(ck), plates=["en06", "zh06"], lines=[1], strategies=["single", "full", "oracle"],
+                            jobs=jobs, figures=jobs == 2, progress=False)
+        tables[jobs] = run_reading(cfg, tmp_path / f"read{jobs}")
+        assert tables[jobs]["seconds"]["jobs"] == jobs
+    assert tables[1]["strategies"] == tables[2]["strategies"]
+    one = sorted((tmp_path / "read1" / "retained").glob("*/*.npz"))
+    assert len(one) == 6
+    for p in one:
+        assert p.read_bytes() == (tmp_path / "read2" / p.relative_to(tmp_path / "read1")).read_bytes()
+    assert (tmp_path / "read2" / "figures" / "full" / "zh06.png").is_file()
+    for s in ("single", "full", "oracle"):
+        rrd = tmp_path / "read2" / f"read_{s}.rrd"
+        proc = subprocess.run([sys.executable, "-m", "rerun_cli", "rrd", "verify", str(rrd)], capture_output=True,
+                              text=True)
+        assert proc.returncode == 0, proc.stderr[-500:]
+    assert not (tmp_path / "read2" / ".parts").exists()

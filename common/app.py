@@ -39,11 +39,14 @@ class RunConfig:
 
     ``out_dir``: ``null`` writes into Hydra's run (or sweep) directory; a relative path is relative
     to the launch directory. ``seed`` seeds every random stream of the run (``SeedSequence``).
+    ``overwrite``: replace what ``out_dir`` holds when it is another config's run (see
+    :mod:`common.stamp`; without it such a re-run stops and names the fields that differ).
     """
 
     out_dir: str | None = None
     seed: int = 0
     progress: bool = True
+    overwrite: bool = False
 
     def __post_init__(self) -> None:
         if self.seed < 0:

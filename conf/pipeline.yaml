@@ -11,4 +11,4 @@ defaults:
 
 out_dir: outputs/pipeline
 seed: 0
-force: false
+overwrite: false                      # true: redo every stage from scratch

@@ -20,7 +20,15 @@ from pathlib import Path
 
 from common.app import hydra_main, resolve_path
 from expert.config import CollectAppConfig
-from expert.factory import PAPER, collect_shard, merge, summarise, try_merge_when_complete, validate
+from expert.factory import (
+    PAPER,
+    claim_collection,
+    collect_shard,
+    merge,
+    summarise,
+    try_merge_when_complete,
+    validate,
+)
 
 log = logging.getLogger(__name__)
 
@@ -29,14 +37,14 @@ def run(cfg: CollectAppConfig, out: Path | None = None) -> int:
     """Do what a ``braille-collect`` config asks (validate, merge, one shard or all); returns the exit status."""
     if cfg.validate is not None:
         target = resolve_path(cfg.validate)
-        problems = validate(target, cfg.n_shards)
+        problems = validate(target)
         for p in problems:
             print(f"INVALID: {p}", file=sys.stderr)
         if not problems:
             print(f"valid: {target}")
         return 1 if problems else 0
     root = out if out is not None else resolve_path(cfg.out_dir)
-    root.mkdir(parents=True, exist_ok=True)
+    claim_collection(cfg, root)  # another config's collection here: stop, naming the fields that differ
     t0 = time.perf_counter()
     if cfg.merge:
         path = merge(cfg, root)

@@ -41,6 +41,7 @@ standard deviation of Δu* over the *rejected training* frames: the paper's norm
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -104,6 +105,8 @@ EPISODE_SCHEMA = pa.schema([
     ("u_star", pa.list_(pa.float32(), 6)),
     ("placement_error", pa.list_(pa.float64(), 6)),
 ])
+
+log = logging.getLogger(__name__)
 
 
 class DatasetError(ValueError):
@@ -363,6 +366,9 @@ def write_dataset(final: Path, frames: pa.Table, unaccepted: pa.Table, provenanc
         "splits": splits, "features": features(), **(info_extra or {}),
     }
     final = Path(final)
+    for orphan in final.parent.glob(f".{final.name}.*.tmp"):  # left by a merge that was killed
+        log.info("removing %s, left by an interrupted write", orphan)
+        shutil.rmtree(orphan, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
     try:
         tmp.chmod(public_mode(directory=True))

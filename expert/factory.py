@@ -11,19 +11,26 @@ On disk (``<out_dir>/``)::
     shards/shard-003/groups/c005-l1-k07.parquet   one finished group (renamed into place when complete)
     shards/shard-003/manifest.json               written last: the shard is complete (checksums of its groups)
     shards/shard-003/recording-000.rrd           the rerun recording of that run of the shard
+                                                 (``recording-001.partial.rrd``: a run killed on the way)
+    shards/shard-003/.lock                       held (flock) by the process collecting the shard
     dataset/                                     the merged dataset (expert.dataset), renamed into place
     summary.json                                 counts beside the paper's, timings
+    run_config.json                              the config that made all this (common.stamp)
 
 A run killed at any moment leaves finished group files, possibly an orphaned ``*.tmp`` (ignored and
-removed), and no manifest; re-running skips finished shards and groups.
+removed), and no manifest; re-running the *same config* skips finished shards and groups. A re-run
+with another config (seed, design, n_shards, twin, …) stops and names the fields that differ
+(``overwrite=true`` starts afresh); a second process collecting the same shard is refused.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import os
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +40,7 @@ from tqdm import tqdm
 
 from common.io import atomic_write_json, sha256, verify_checksums
 from common.provenance import git_commit, package_versions
+from common.stamp import claim, fingerprint
 from expert.config import CollectAppConfig
 from expert.dataset import (
     DATA_FILE,
@@ -70,6 +78,33 @@ def shard_dir(root: Path, shard: int) -> Path:
 def group_name(c: Collection, line: int, k: int) -> str:
     """File name of a group."""
     return f"c{c.index:03d}-l{line}-k{k:02d}.parquet"
+
+
+def collect_fingerprint(cfg: CollectAppConfig) -> dict:
+    """What the collection's data depend on (:mod:`common.stamp`): all but the work split and the views."""
+    return fingerprint(cfg, exclude=("shard", "merge", "validate", "record", "record_depth"))
+
+
+def claim_collection(cfg: CollectAppConfig, root: Path) -> bool:
+    """Record (or check) the config of the collection in ``root``; ``True`` when it resumes one."""
+    return claim(root, "collect", collect_fingerprint(cfg), cfg.overwrite)
+
+
+@contextmanager
+def shard_lock(root: Path, shard: int):
+    """Hold the shard's lock for the duration (a second process on the same shard is refused)."""
+    sdir = shard_dir(root, shard)
+    sdir.mkdir(parents=True, exist_ok=True)
+    fd = os.open(sdir / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RuntimeError(f"shard {shard} of {root} is being collected by another process (it holds "
+                               f"{sdir / '.lock'}); wait for it to finish, or collect into another out_dir") from None
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def _seed(*parts: int) -> np.random.Generator:
@@ -118,7 +153,12 @@ def group_table(g: GroupResult, c: Collection, seed: int, placement: dict) -> pa
 
 
 def collect_shard(cfg: CollectAppConfig, root: Path, shard: int) -> dict:
-    """Collect (or finish) one shard; returns its manifest."""
+    """Collect (or finish) one shard; returns its manifest (the caller has claimed ``root``)."""
+    with shard_lock(root, shard):
+        return _collect_shard(cfg, root, shard)
+
+
+def _collect_shard(cfg: CollectAppConfig, root: Path, shard: int) -> dict:
     sdir = shard_dir(root, shard)
     manifest_path = sdir / "manifest.json"
     if manifest_path.is_file():
@@ -132,7 +172,7 @@ def collect_shard(cfg: CollectAppConfig, root: Path, shard: int) -> dict:
     todo = [(c, line, k) for c in work for line in cfg.design.lines for k in range(cfg.design.locations_per_line)]
     done = {p.name for p in gdir.glob("*.parquet")}
     t0 = time.perf_counter()
-    runs = len(list(sdir.glob("recording-*.rrd")))
+    runs = len(list(sdir.glob("recording-*.rrd")))  # finished and partial ones: each run gets its own number
     recorder = (TwinRecorder(sdir / f"recording-{runs:03d}.rrd", recording_id=f"collect-seed{cfg.seed}-shard{shard}"
                              f"-run{runs}") if cfg.record else None)
     tc = cfg.twin
@@ -188,9 +228,17 @@ def collect_shard(cfg: CollectAppConfig, root: Path, shard: int) -> dict:
     return manifest
 
 
-def validate_shards(root: Path, n_shards: int) -> list[str]:
-    """Problems of the shards of a collection root: missing or partial shards, corrupted group files."""
+def validate_shards(root: Path, n_shards: int | None = None) -> list[str]:
+    """Problems of the shards of a collection root: missing or partial shards, corrupted group files.
+
+    ``n_shards``: how many shards the collection has; ``None`` reads it from the shards' manifests
+    (and, for a collection with none finished, from its ``run_config.json``).
+    """
     problems = []
+    if n_shards is None:
+        n_shards = _recorded_n_shards(root)
+        if n_shards is None:
+            return [f"{root}: no shard manifest and no run_config.json say how many shards it has"]
     for s in range(n_shards):
         sdir = shard_dir(root, s)
         mpath = sdir / "manifest.json"
@@ -202,6 +250,23 @@ def validate_shards(root: Path, n_shards: int) -> list[str]:
         m = json.loads(mpath.read_text())
         problems += verify_checksums(sdir / "groups", m["groups"], label=f"shard {s}: group file ")
     return problems
+
+
+def _recorded_n_shards(root: Path) -> int | None:
+    counts = set()
+    for m in sorted((root / "shards").glob("shard-*/manifest.json")):
+        try:
+            counts.add(int(json.loads(m.read_text())["n_shards"]))
+        except (OSError, ValueError, KeyError) as exc:
+            raise DatasetError(f"{m}: unreadable shard manifest ({exc})") from None
+    if len(counts) > 1:
+        raise DatasetError(f"{root}: shard manifests disagree on n_shards ({sorted(counts)})")
+    if counts:
+        return counts.pop()
+    from common.stamp import read_stamp
+
+    rec = read_stamp(root)
+    return None if rec is None or "n_shards" not in rec.get("config", {}) else int(rec["config"]["n_shards"])
 
 
 def _versions() -> dict:
@@ -281,7 +346,7 @@ def try_merge_when_complete(cfg: CollectAppConfig, root: Path) -> Path | None:
 
 def collect_all(cfg: CollectAppConfig, root: Path) -> dict:
     """Collect (or finish) every shard of ``cfg`` into ``root``, merge them and summarise; returns the summary."""
-    root.mkdir(parents=True, exist_ok=True)
+    claim_collection(cfg, root)
     t0 = time.perf_counter()
     for s in range(cfg.n_shards):
         collect_shard(cfg, root, s)
@@ -289,10 +354,13 @@ def collect_all(cfg: CollectAppConfig, root: Path) -> dict:
     return summarise(root, round(time.perf_counter() - t0, 2))
 
 
-def validate(target: Path, n_shards: int) -> list[str]:
-    """Problems of a merged dataset (``meta/info.json``) or of a collection folder's shards (``shards/``)."""
+def validate(target: Path) -> list[str]:
+    """Problems of a merged dataset (``meta/info.json``) or of a collection folder's shards (``shards/``).
+
+    A collection folder's shard count is the one its manifests record, not the config's.
+    """
     if (target / "meta" / "info.json").is_file():
         return validate_dataset(target)
     if (target / "shards").is_dir():
-        return validate_shards(target, n_shards)
+        return validate_shards(target)
     return [f"{target}: neither a dataset (meta/info.json) nor a collection folder (shards/)"]

@@ -57,7 +57,8 @@ class TrainAppConfig(RunConfig):
 
     dataset: str = "outputs/collect/dataset"
     experiment: str = "default"
-    resume: str | None = None  # a policy.pt / last.pt to continue from
+    resume: str | None = None  # a last.pt / policy.pt of this dataset and training config to continue from
+    finetune: bool = False  # with resume=: start a new run from its weights only (another dataset or config)
     record: bool = True  # train.rrd (scalars)
     train: TrainConfig = field(default_factory=TrainConfig)
 

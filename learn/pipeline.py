@@ -3,11 +3,14 @@
     braille-pipeline                               # pipeline=default: the paper's design at CPU scale
     braille-pipeline pipeline=quick out_dir=outputs/quick-pipeline   # minutes (used by a test)
     braille-pipeline pipeline=paper                # full scale; training wants a GPU
-    braille-pipeline force=true                    # redo finished stages
+    braille-pipeline overwrite=true                # redo every stage from scratch
 
-Each stage writes into ``<out_dir>/<stage>/``; finished stages are skipped on a re-run (the
-collection also resumes inside a stage). ``report.md`` gathers Table I, Table II, the figures, what
-was run and the timings; the rerun recordings are listed in it.
+Each stage writes into ``<out_dir>/<stage>/`` and records the config it ran with there
+(``run_config.json``, :mod:`common.stamp`). On a re-run a finished stage whose record matches is
+skipped (the collection also resumes inside a stage); a stage whose record differs — another seed,
+design, profile, or a dataset or policy that changed under it — stops the run with the fields that
+differ named (``out_dir=`` elsewhere, or ``overwrite=true``). ``report.md`` gathers Table I, Table
+II, the figures, each stage's recorded config and the timings; the rerun recordings are listed in it.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from omegaconf import OmegaConf
 
 from common.app import RunConfig, hydra_main, register_schema
 from common.provenance import git_commit
+from common.stamp import RunMismatchError, check, claim, clear, fingerprint, read_stamp
 from expert.config import CollectAppConfig
 from learn.closed_loop.config import ReadAppConfig
 from learn.config import TrainAppConfig
@@ -43,7 +47,6 @@ class PipelineAppConfig(RunConfig):
 
     out_dir: str = "outputs/pipeline"
     profile: str = "default"
-    force: bool = False
     stages: list[str] = field(default_factory=lambda: list(STAGES))
     plate_ids: list[str] | None = None  # corpus plates to build in the plates stage (null: all 20)
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
@@ -62,6 +65,29 @@ class PipelineAppConfig(RunConfig):
 register_schema("pipeline_schema", PipelineAppConfig)  # the first entry of conf/pipeline.yaml's defaults
 
 
+def _stage(cfg: PipelineAppConfig, stage: str, dirs: dict[str, Path]):
+    """The config the pipeline runs a stage with, and that config's fingerprint (:mod:`common.stamp`)."""
+    from expert.factory import collect_fingerprint
+    from learn.closed_loop.run import read_fingerprint
+    from learn.train import dataset_id, train_fingerprint
+
+    if stage == "plates":
+        pc = PlatesAppConfig(progress=cfg.progress)
+        pc.corpus.ids = cfg.plate_ids
+        return pc, fingerprint(pc, exclude=("preview",))
+    if stage == "collect":
+        c = cfg.collect
+        c.out_dir, c.seed, c.perturbation, c.progress = str(dirs["collect"]), cfg.seed, cfg.demo_perturbation, True
+        return c, collect_fingerprint(c)
+    if stage == "train":
+        t = cfg.train
+        t.dataset, t.seed = str(dirs["collect"] / "dataset"), cfg.seed
+        return t, train_fingerprint(t, dataset_id(t.dataset))
+    r = cfg.read
+    r.policy, r.seed, r.perturbation = str(dirs["train"] / "policy.pt"), cfg.seed, cfg.perturbation
+    return r, read_fingerprint(r)
+
+
 def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
     """Run the stages; returns the path of ``report.md``."""
     from expert.factory import collect_all
@@ -73,35 +99,35 @@ def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
     timings_path = root / "timings.json"
     timings = json.loads(timings_path.read_text()) if timings_path.is_file() else {}
     dirs = {s: root / s for s in STAGES[:-1]}
-    done = {
+    finished = {
         "plates": (dirs["plates"] / "plates.json").is_file(),
         "collect": (dirs["collect"] / "summary.json").is_file(),
         "train": (dirs["train"] / "table1.json").is_file(),
         "read": (dirs["read"] / "table2.json").is_file(),
     }
     for stage in [s for s in STAGES[:-1] if s in cfg.stages]:
-        if done[stage] and not cfg.force:
-            print(f"[pipeline] {stage}: already done in {dirs[stage]} (force=true redoes it)")
-            continue
+        sub, stamp = _stage(cfg, stage, dirs)
+        if cfg.overwrite:
+            clear(dirs[stage])
+        else:
+            try:
+                same = check(dirs[stage], stage, stamp)
+            except RunMismatchError as exc:
+                raise RunMismatchError(f"pipeline stage {stage!r}: {exc}") from None
+            if same and finished[stage]:
+                print(f"[pipeline] {stage}: already done in {dirs[stage]} with this config")
+                continue
         print(f"[pipeline] {stage} → {dirs[stage]}")
         t0 = time.perf_counter()
-        dirs[stage].mkdir(parents=True, exist_ok=True)
         if stage == "plates":
-            pc = PlatesAppConfig()
-            pc.corpus.ids = cfg.plate_ids
-            plates_run(pc, dirs["plates"])
+            claim(dirs[stage], stage, stamp)
+            plates_run(sub, dirs["plates"])
         elif stage == "collect":
-            c = cfg.collect
-            c.out_dir, c.seed, c.perturbation, c.progress = str(dirs["collect"]), cfg.seed, cfg.demo_perturbation, True
-            collect_all(c, dirs["collect"])
+            collect_all(sub, dirs["collect"])
         elif stage == "train":
-            t = cfg.train
-            t.dataset, t.seed = str(dirs["collect"] / "dataset"), cfg.seed
-            train(t, dirs["train"])
+            train(sub, dirs["train"])
         elif stage == "read":
-            r = cfg.read
-            r.policy, r.seed, r.perturbation = str(dirs["train"] / "policy.pt"), cfg.seed, cfg.perturbation
-            run_reading(r, dirs["read"])
+            run_reading(sub, dirs["read"])
         timings[stage] = round(time.perf_counter() - t0, 1)
         timings_path.write_text(json.dumps(timings, indent=1))
     return write_report(cfg, root, timings)
@@ -131,8 +157,16 @@ def write_report(cfg: PipelineAppConfig, root: Path, timings: dict) -> Path:
         parts += ["## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
     rrds = sorted(str(p.relative_to(root)) for p in root.rglob("*.rrd"))
     parts += ["## Recordings (open with `rerun <file>`)", ""] + [f"- `{r}`" for r in rrds] + [""]
-    parts += ["## What was run", "", "```yaml", OmegaConf.to_yaml(OmegaConf.structured(cfg)).strip(), "```", "",
-              "## Timings (s)", "", "| stage | seconds |", "|---|---|"]
+    parts += ["## What was run", "", f"`braille-pipeline pipeline={cfg.profile} seed={cfg.seed}`; each stage as "
+              "it recorded its config when it ran (`<stage>/run_config.json`):", ""]
+    for stage in STAGES[:-1]:
+        rec = read_stamp(root / stage)
+        if rec is None:
+            continue
+        parts += [f"<details><summary>{stage} ({len(rec['config'])} settings, config hash "
+                  f"{rec['hash'][:12]})</summary>", "", "```yaml",
+                  OmegaConf.to_yaml(OmegaConf.create(rec["config"])).strip(), "```", "", "</details>", ""]
+    parts += ["## Timings (s)", "", "| stage | seconds |", "|---|---|"]
     parts += [f"| {k} | {v} |" for k, v in timings.items()] + [f"| total | {round(sum(timings.values()), 1)} |", ""]
     path = root / "report.md"
     path.write_text("\n".join(parts))

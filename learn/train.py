@@ -22,6 +22,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from common.io import atomic_write_json, sha256
+from common.stamp import STAMP, claim, config_hash, differences, fingerprint
 from expert.dataset import POSE_NAMES, BrailleDataset
 from learn import checkpoint
 from learn.config import TrainAppConfig, TrainConfig
@@ -82,9 +84,58 @@ def predict(model, dataset: TactileDataset, s: np.ndarray, device, batch_size: i
     return (np.concatenate(qs) if qs else np.zeros(0), np.concatenate(us) if us else np.zeros((0, K)))
 
 
+# training fields a resumed run may change: how long it runs and where (the rest must be the checkpoint's)
+RESUMABLE_CHANGES = ("epochs", "device", "threads", "max_batches_per_epoch")
+
+
+def dataset_id(dataset: str | Path) -> str:
+    """A dataset's identity: the sha256 of its ``meta/checksums.json`` (which covers every data file)."""
+    path = Path(dataset) / "meta" / "checksums.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"dataset={dataset}: no meta/checksums.json (not an exported dataset)")
+    return sha256(path)
+
+
+def train_fingerprint(app: TrainAppConfig, ds_id: str) -> dict:
+    """What a training run's outputs depend on (:mod:`common.stamp`): the config and the dataset's identity."""
+    return fingerprint(app, exclude=("dataset", "resume", "finetune", "record", "threads"),
+                       extra={"dataset_id": ds_id})
+
+
+def check_resume(ck: dict, app: TrainAppConfig, ds_id: str) -> None:
+    """Refuse to continue a checkpoint of another dataset or training config (``finetune=true`` starts anew).
+
+    Raises:
+        checkpoint.CheckpointError: naming the fields that differ.
+    """
+    problems = []
+    if ck.get("dataset_id") != ds_id:
+        problems.append(f"dataset: checkpoint {str(ck.get('dataset_id'))[:12]}… ({ck.get('dataset')}) vs "
+                        f"{ds_id[:12]}… ({app.dataset})")
+    recorded = {k: v for k, v in dict(ck.get("config", {})).items() if k not in RESUMABLE_CHANGES}
+    now = {k: v for k, v in asdict(app.train).items() if k not in RESUMABLE_CHANGES}
+    if recorded != now:
+        problems.append("train." + differences(recorded, now).replace("; ", "; train."))
+    if ck.get("seed", app.seed) != app.seed:
+        problems.append(f"seed: {ck.get('seed')} → {app.seed}")
+    if problems:
+        raise checkpoint.CheckpointError(
+            f"resume={app.resume}: that run trained on other data or with another config ({'; '.join(problems)}); "
+            "its losses are not comparable with this run's. To start a new run from its weights, add "
+            "finetune=true")
+
+
 def train(app: TrainAppConfig, out: Path) -> dict:
     """Train, keep the best checkpoint, write curves and Table I; returns the result summary."""
     cfg = app.train
+    ds_id = dataset_id(app.dataset)
+    stamp = train_fingerprint(app, ds_id)
+    if app.resume and not app.finetune:  # the checkpoint's own record decides; then this folder continues it
+        check_resume(checkpoint.load(app.resume), app, ds_id)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(out / STAMP, {"stage": "train", "hash": config_hash(stamp), "config": stamp})
+    else:
+        claim(out, "train", stamp, app.overwrite)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(app.seed)
@@ -101,7 +152,12 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     start, best = 0, math.inf
     history: list[dict] = []
-    if app.resume:
+    if app.resume and app.finetune:  # the weights only: a new run on this dataset, losses its own
+        ck = checkpoint.load(app.resume)
+        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume)
+        model.load_state_dict(ck["model"])
+        log.info("fine-tuning from the weights of %s (a new run: epoch 1, its own best)", app.resume)
+    elif app.resume:
         ck = checkpoint.load(app.resume)
         checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume)
         model.load_state_dict(ck["model"])
@@ -124,7 +180,8 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     meta = {"config": asdict(cfg), "s": s_np.tolist(), "components": list(cfg.components),
             "input_size": list(cfg.input_size), "versions": {"torch": str(torch.__version__),
                                                               "python": platform.python_version()},
-            "pretrained": model.pretrained, "dataset": str(app.dataset)}
+            "pretrained": model.pretrained, "dataset": str(app.dataset), "dataset_id": ds_id, "seed": app.seed,
+            "finetuned_from": str(app.resume) if app.resume and app.finetune else None}
     val = data.get("validation")
     flips = torch.Generator().manual_seed(app.seed * 1000 + start)  # augmentation draws, reproducible per run
     for epoch in range(start, cfg.epochs):

@@ -61,6 +61,7 @@ def press_sweep(cfg: PressAppConfig, out: Path) -> dict:
     root = np.random.SeedSequence(cfg.seed)
     placement_rng, press_rng = (np.random.default_rng(s) for s in root.spawn(2))
     tc = cfg.twin
+    ideal = ideal_T_PS(plate, cfg.line, cfg.location, tc.contact, tc.window)  # a bad line/location: before any file
     recorder = (TwinRecorder(out / "press.rrd", recording_id=f"press-{plate.plate_id}-{cfg.seed}") if cfg.record
                 else None)
     rows, records = [], []
@@ -71,7 +72,6 @@ def press_sweep(cfg: PressAppConfig, out: Path) -> dict:
         if recorder is not None:
             recorder.log_plate(plate, T_BP)
         inspector = world.inspector
-        ideal = ideal_T_PS(plate, cfg.line, cfg.location, tc.contact, tc.window)
         u0 = ideal_contact_pose(T_BP, plate, cfg.line, cfg.location, tc.contact, tc.window)  # the true ideal
         jobs = [(axis, v) for axis in AXES for v in getattr(cfg.sweep, axis)]
         bar = tqdm(jobs, desc="press", unit="press", disable=not cfg.progress)

@@ -18,6 +18,7 @@ Give each parallel job its own ``recording_id`` (the CLIs derive it from their j
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -60,14 +61,23 @@ def _png(image: np.ndarray) -> bytes:
     return cv2.imencode(".png", image)[1].tobytes()
 
 
+def partial_path(path: Path) -> Path:
+    """Where a recording is written until it is complete: ``press.rrd`` → ``press.partial.rrd``."""
+    return path.with_name(path.stem + ".partial" + path.suffix)
+
+
 class TwinRecorder:
-    """Writes one ``.rrd`` file (headless)."""
+    """Writes one ``.rrd`` file (headless).
+
+    The stream goes to ``<name>.partial.rrd`` and is renamed to ``path`` by :meth:`close`, when rerun
+    has written the file's end: a run killed on the way leaves a file that says it is partial.
+    """
 
     def __init__(self, path: str | Path, recording_id: str, application_id: str = "braille-twin"):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
-        self.rec.save(self.path, default_blueprint=blueprint())
+        self.rec.save(partial_path(self.path), default_blueprint=blueprint())
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self.index = 0
 
@@ -128,6 +138,7 @@ class TwinRecorder:
             rec.log("log", rr.TextLog(f"{label} {inspection.summary} F={f.force_n:.2f} N".strip(), level=level))
 
     def close(self) -> None:
-        """Flush and finish the file."""
+        """Flush and finish the file, then give it its name."""
         self.rec.flush()
         self.rec.disconnect()
+        os.replace(partial_path(self.path), self.path)

@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from common.io import atomic_write_bytes
+from common.io import atomic_write_bytes, sha256
+from common.stamp import claim, fingerprint
 from learn import checkpoint
 from learn.closed_loop.config import ReadAppConfig
 from learn.closed_loop.loop import LineJob, LineReading, read_lines
@@ -160,13 +161,23 @@ def _merge_recordings(out: Path, strategies: list[str]) -> None:
         os.replace(tmp, out / f"read_{strategy}.rrd")
 
 
+def read_fingerprint(cfg: ReadAppConfig) -> dict:
+    """What a reading's outputs depend on (:mod:`common.stamp`): the config, the policy's and plates' bytes."""
+    extra = {}
+    if any(strategy_class(s).needs_policy for s in cfg.strategies):
+        extra["policy_sha256"] = sha256(Path(cfg.policy))
+    if cfg.plate_dir is not None:
+        extra["plates_sha256"] = sha256(Path(cfg.plate_dir) / "plates.json")
+    return fingerprint(cfg, exclude=("policy", "plate_dir", "figures", "record", "jobs", "llm"), extra=extra)
+
+
 def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
     """Every strategy over every plate and line; writes table2.json/md, figures, retained sets, rrd."""
     _check_inputs(cfg)
     if any(strategy_class(s).needs_policy for s in cfg.strategies):
         checkpoint.load(cfg.policy)  # a missing or bad checkpoint fails here, before any worker starts
     llm = LLMDecoder(cfg.llm) if cfg.llm.base_url else None
-    out.mkdir(parents=True, exist_ok=True)
+    claim(out, "read", read_fingerprint(cfg), cfg.overwrite)  # a reading is redone whole, never mixed with another
     shutil.rmtree(out / PARTS, ignore_errors=True)  # a killed run's parts
     t0 = time.perf_counter()
     n = max(1, min(cfg.jobs, len(cfg.plates)))

@@ -158,6 +158,11 @@ def test_quick_pipeline_end_to_end(tmp_path):
     again = subprocess.run([sys.executable, "-m", "learn.pipeline", "pipeline=quick", f"out_dir={out}",
                             f"hydra.run.dir={tmp_path / 'h2'}"], capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and again.stdout.count("already done") == 4  # finished stages are skipped
+    other = subprocess.run([sys.executable, "-m", "learn.pipeline", "pipeline=quick", f"out_dir={out}", "seed=1",
+                            f"hydra.run.dir={tmp_path / 'h3'}"], capture_output=True, text=True, timeout=300)
+    assert other.returncode != 0 and "stage 'collect'" in other.stderr and "seed: 0 → 1" in other.stderr
+    assert "overwrite=true" in other.stderr and "seed 0" in (out / "report.md").read_text()  # nothing retitled
+    assert "<summary>collect" in report and "demo_perturbation" not in report  # each stage's own record
 
 
 def test_read_cli_says_only_what_it_wrote(tmp_path, monkeypatch, capsys):

@@ -57,8 +57,39 @@ def test_resume_continues_from_the_last_epoch(short_run, synthetic_dataset, tmp_
                          f"resume={out / 'last.pt'}")
     from learn.checkpoint import CheckpointError
 
-    with pytest.raises(CheckpointError, match="trained for components"):
+    with pytest.raises(CheckpointError, match=r"train.input_size: \[112, 64\] → \[64, 64\].*finetune=true"):
         train(wrong, tmp_path / "x")
+
+
+def test_resume_refuses_another_dataset_unless_fine_tuning(short_run, tmp_path):
+    """A checkpoint of another dataset is not continued (its losses are not comparable); finetune starts anew."""
+    from learn.checkpoint import CheckpointError
+    from tests.fixtures.dataset_factories import make_dataset
+
+    _, out, _ = short_run
+    other = make_dataset(tmp_path / "other", seed=5)
+    args = (f"dataset={other}", "train.epochs=3", "train.input_size=[112,64]", "train.batch_size=4",
+            "progress=false", "train.pretrained=null", "record=false", f"resume={out / 'last.pt'}")
+    with pytest.raises(CheckpointError, match=r"other data.*dataset: checkpoint .*finetune=true"):
+        train(train_config(*args), tmp_path / "a")
+    assert not (tmp_path / "a" / "policy.pt").exists()
+    train(train_config(*args, "finetune=true", "train.epochs=1"), tmp_path / "b")
+    rows = (tmp_path / "b" / "curves.csv").read_text().strip().splitlines()
+    assert len(rows) == 2 and rows[1].startswith("1,")  # a new run of its own: epoch 1 only
+    from learn import checkpoint
+
+    ck = checkpoint.load(tmp_path / "b" / "policy.pt")
+    assert ck["finetuned_from"] == str(out / "last.pt") and ck["dataset"] == str(other)
+
+
+def test_training_into_another_runs_folder_stops(short_run, synthetic_dataset):
+    from common.stamp import RunMismatchError
+
+    _, out, _ = short_run
+    cfg = train_config(f"dataset={synthetic_dataset}", "train.epochs=2", "train.input_size=[112,64]",
+                       "train.batch_size=4", "progress=false", "train.pretrained=null", "seed=7")
+    with pytest.raises(RunMismatchError, match="seed: 0 → 7"):
+        train(cfg, out)
 
 
 def test_nan_loss_stops_with_the_batch_named(synthetic_dataset, tmp_path, monkeypatch):

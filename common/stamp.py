@@ -1,0 +1,137 @@
+"""What produced an output folder: each resumable stage records its config, and a re-run checks it.
+
+A stage (collection, training, reading, each pipeline stage) writes ``run_config.json`` into its
+folder before anything else::
+
+    {"stage": "collect", "hash": "<sha256 of the config below>", "config": {"design.collections": 40, ...}}
+
+``config`` is the resolved config flattened to dotted keys, minus what does not change the result
+(paths of the folder itself, progress bars, figures and recordings, worker counts) and plus the
+identity of the inputs that paths point at (a dataset's checksum, a checkpoint's sha256). On a
+re-run into the same folder:
+
+* same stage and hash → the run *resumes* (finished work is kept);
+* anything else → :class:`RunMismatchError` naming each field that differs (recorded → now) and the
+  two ways on: ``out_dir=`` another folder, or ``overwrite=true`` (the folder's contents are removed
+  and the run starts afresh);
+* a folder with outputs but no record (an older version, another tool) is treated the same way.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from collections.abc import Iterable
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from common.io import atomic_write_json
+
+STAMP = "run_config.json"
+KEEP = {".hydra", STAMP}  # Hydra's own records of the run that writes here
+ALWAYS_EXCLUDED = ("out_dir", "progress", "overwrite")
+
+
+class RunMismatchError(ValueError):
+    """An output folder that holds another config's run."""
+
+
+def flatten(tree, prefix: str = "") -> dict:
+    """``{"a": {"b": 1}}`` → ``{"a.b": 1}`` (lists kept as values)."""
+    if not isinstance(tree, dict):
+        return {prefix: tree}
+    out = {}
+    for k, v in tree.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        out.update(flatten(v, key) if isinstance(v, dict) and v else {key: v})
+    return out
+
+
+def fingerprint(cfg, exclude: Iterable[str] = (), extra: dict | None = None) -> dict:
+    """The flattened config of a run: ``cfg`` (a structured config) minus ``exclude`` plus ``extra``.
+
+    ``exclude`` names keys or key prefixes (``"record"`` drops ``record``; ``"llm"`` drops ``llm.*``).
+    """
+    flat = flatten(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True))
+    drop = tuple(ALWAYS_EXCLUDED) + tuple(exclude)
+    kept = {k: v for k, v in flat.items()
+            if not any(k == d or k.startswith(d + ".") or k.endswith("." + d) for d in drop)}
+    return kept | (extra or {})
+
+
+def config_hash(config: dict) -> str:
+    """sha256 of the config's canonical JSON."""
+    return hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode("utf-8")).hexdigest()
+
+
+def read_stamp(folder: Path) -> dict | None:
+    """The record of the run that wrote ``folder`` (``None`` if there is none or it is unreadable)."""
+    try:
+        return json.loads((Path(folder) / STAMP).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def differences(recorded: dict, now: dict, limit: int = 8) -> str:
+    """``"seed: 0 → 1; n_shards: 4 → 2"`` (at most ``limit`` fields, then a count)."""
+    keys = sorted(set(recorded) | set(now))
+    diffs = [f"{k}: {recorded.get(k, '(absent)')!r} → {now.get(k, '(absent)')!r}" for k in keys
+             if recorded.get(k, "(absent)") != now.get(k, "(absent)")]
+    more = f"; and {len(diffs) - limit} more" if len(diffs) > limit else ""
+    return "; ".join(diffs[:limit]) + more
+
+
+def _contents(folder: Path) -> list[Path]:
+    return [p for p in folder.iterdir() if p.name not in KEEP and not p.name.endswith(".log")] \
+        if folder.is_dir() else []
+
+
+def clear(folder: Path) -> None:
+    """Remove a folder's contents (Hydra's records of the current run are kept)."""
+    for p in _contents(folder):
+        shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+    (folder / STAMP).unlink(missing_ok=True)
+
+
+def check(folder: Path, stage: str, config: dict) -> bool | None:
+    """``True``: ``folder`` holds this config's run; ``None``: it holds nothing yet.
+
+    Raises:
+        RunMismatchError: it holds another config's (or stage's, or an unrecorded) run.
+    """
+    folder = Path(folder)
+    for _ in range(2):  # a concurrent shard of the same run may be writing its record right now
+        rec = read_stamp(folder)
+        if rec is not None:
+            if rec.get("stage") == stage and rec.get("hash") == config_hash(config):
+                return True
+            what = (f"another {stage} config: {differences(rec.get('config', {}), config)}"
+                    if rec.get("stage") == stage else f"a {rec.get('stage')!r} run, not {stage!r}")
+            raise RunMismatchError(f"out_dir={folder} holds {what}. To keep it, write elsewhere (out_dir=...); "
+                                   "to replace it, overwrite=true")
+        if not _contents(folder):
+            return None
+    raise RunMismatchError(f"out_dir={folder} holds outputs with no record of the config that made them "
+                           f"({', '.join(sorted(p.name for p in _contents(folder))[:5])}). To keep them, write "
+                           "elsewhere (out_dir=...); to replace them, overwrite=true")
+
+
+def claim(folder: Path, stage: str, config: dict, overwrite: bool = False) -> bool:
+    """Make ``folder`` this run's: returns ``True`` when it resumes an earlier run of the same config.
+
+    With ``overwrite`` a folder holding anything else is emptied first. The record is written before
+    the stage writes anything, so a killed run is recognised when it is resumed.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        if check(folder, stage, config):
+            return True
+    except RunMismatchError:
+        if not overwrite:
+            raise
+        clear(folder)
+    atomic_write_json(folder / STAMP, {"stage": stage, "hash": config_hash(config), "config": config})
+    return False

@@ -24,7 +24,7 @@ from plates.corpus import corpus, select
 from plates.geometry import DEFAULT_PRESET
 from plates.heightmap import HeightMap, height_map
 from plates.io import heightmap_bytes, load_heightmap, load_plate, plate_to_dict, write_plate_dir
-from plates.layout import Margins, Plate, layout_plate
+from plates.layout import Margins, Plate, PlateLimits, layout_plate
 from plates.mesh import counter_plate_mesh, plate_mesh
 from plates.preview import render_preview
 from plates.translate import DEFAULT_TABLE, TABLES
@@ -94,6 +94,7 @@ def build_plate(req: PlateRequest, pc: PlateConfig) -> Plate:
         size_mm=tuple(pc.size_mm) if pc.size_mm is not None else None,
         max_cells_per_line=pc.max_cells_per_line,
         wrap=pc.wrap,
+        limits=PlateLimits(pc.limits.max_width_mm, pc.limits.max_height_mm, pc.limits.max_dots),
     )
 
 

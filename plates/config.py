@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from common.app import RunConfig, register_schema
 from plates.geometry import DEFAULT_PRESET, PRESETS, BrailleGeometry, resolve_geometry
-from plates.layout import Margins
+from plates.layout import Margins, PlateLimits
 from plates.translate import DEFAULT_TABLE, LANGUAGES, TABLES
 from plates.window import SensingWindow
 
@@ -59,6 +59,7 @@ class PlateConfig:
     size_mm: list[float] | None = None
     max_cells_per_line: int | None = None
     wrap: bool = False
+    limits: PlateLimits = field(default_factory=PlateLimits)  # the largest plate laid out (checked before meshing)
     lines: list[str] | None = None
     text_file: str | None = None
 

@@ -44,6 +44,27 @@ class Margins:
                 raise ValueError(f"plate.margins.{name}={value!r}: must be a finite number >= 0 (mm)")
 
 
+@dataclass
+class PlateLimits:
+    """The largest plate the project lays out, checked before any mesh work (``plate.limits.*``).
+
+    ``max_width_mm`` × ``max_height_mm``: an A3 sheet (420 × 297 mm), about what the twin's xArm7
+    (reach 700 mm) can read around the table's plate centre. ``max_dots``: the boolean union of
+    base and dots needs ≈ 2 MB of memory per dot (measured on long plates) and ≈ 8 ms per dot, so
+    3,000 dots ≈ 6 GB and ≈ 25 s. Raise them deliberately for a bigger machine or robot.
+    """
+
+    max_width_mm: float = 420.0
+    max_height_mm: float = 297.0
+    max_dots: int = 3000
+
+    def __post_init__(self) -> None:
+        for name in ("max_width_mm", "max_height_mm", "max_dots"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"plate.limits.{name}={value!r}: must be a finite number > 0")
+
+
 @dataclass(frozen=True)
 class Cell:
     """One Braille cell on a plate.
@@ -190,6 +211,31 @@ def _wrap(tr: Translation, max_cells: int, line_no: int) -> list[tuple[int, int]
     return runs
 
 
+def _check_limits(lim: PlateLimits, lines: list[Line], g: BrailleGeometry, margins: Margins, width: float,
+                  height: float) -> None:
+    """Raise before any mesh work if the plate exceeds ``lim``; say what would fit."""
+    n_dots = sum(bin(c.mask).count("1") for line in lines for c in line.cells)
+    fixed_w = margins.left_mm + margins.right_mm + g.dot_pitch_mm + g.dot_base_diameter_mm
+    fixed_h = margins.top_mm + margins.bottom_mm + 2 * g.dot_pitch_mm + g.dot_base_diameter_mm
+    cells_fit = max(0, int((lim.max_width_mm - fixed_w) // g.cell_pitch_mm) + 1)
+    lines_fit = max(0, int((lim.max_height_mm - fixed_h) // g.line_pitch_mm) + 1)
+    longest = max(range(len(lines)), key=lambda i: len(lines[i].cells))
+    problems = []
+    if width > lim.max_width_mm:
+        problems.append(f"it is {width:.1f} mm wide > plate.limits.max_width_mm={lim.max_width_mm} (line {longest} "
+                        f"has {len(lines[longest].cells)} cells; {cells_fit} fit: plate.max_cells_per_line="
+                        f"{cells_fit} plate.wrap=true wraps longer lines)")
+    if height > lim.max_height_mm:
+        problems.append(f"it is {height:.1f} mm high > plate.limits.max_height_mm={lim.max_height_mm} "
+                        f"({len(lines)} lines; {lines_fit} fit: split the text over several plates)")
+    if n_dots > lim.max_dots:
+        problems.append(f"it has {n_dots} dots > plate.limits.max_dots={lim.max_dots} (the mesh union needs "
+                        f"≈ 2 MB per dot)")
+    if problems:
+        raise ValueError("plate too large: " + "; ".join(problems) + ". Raise plate.limits.* deliberately for a "
+                         "bigger plate")
+
+
 def layout_plate(
     texts: list[str],
     *,
@@ -202,6 +248,7 @@ def layout_plate(
     size_mm: tuple[float, float] | None = None,
     max_cells_per_line: int | None = None,
     wrap: bool = False,
+    limits: PlateLimits | None = None,
 ) -> Plate:
     """Translate and lay out the lines of a plate.
 
@@ -216,10 +263,12 @@ def layout_plate(
         size_mm: fixed ``(width, height)``; ``None`` derives it from the content and margins.
         max_cells_per_line: longest allowed line in cells (``None``: unlimited).
         wrap: split longer lines at word boundaries instead of failing.
+        limits: the largest plate allowed (default :class:`PlateLimits`).
 
     Raises:
         ValueError: empty input or lines, untranslatable characters (:class:`UntranslatableError`),
-            lines longer than allowed, or content that does not fit ``size_mm``.
+            lines longer than allowed, content that does not fit ``size_mm``, or a plate beyond
+            ``limits`` (the message says what would fit).
     """
     from plates.translate import table_language
 
@@ -284,6 +333,7 @@ def layout_plate(
                 f"({len(lines)} lines, longest {n_cells} cells: line {longest} {lines[longest].text!r}) "
                 f"with margins {margins}"
             )
+    _check_limits(limits or PlateLimits(), lines, g, margins, width, height)
     bounds = (-margins.left_mm, -margins.top_mm, width - margins.left_mm, height - margins.top_mm)
     return Plate(
         plate_id=plate_id,

@@ -84,3 +84,30 @@ def test_window_locations_cover_the_line_at_a_fixed_step(small_en_plate):
     assert c[0] - 12.25 == pytest.approx(x0) and c[-1] + 12.25 >= x1
     assert c[-2] + 12.25 < x1  # one window fewer would not reach the end
     assert len(window_centres_mm(small_en_plate.lines[1], g, 24.5, 12.0)) == 1
+
+
+def test_a_plate_beyond_the_limits_is_refused_before_any_mesh_work_and_told_what_fits():
+    import re
+    import time
+
+    from plates.builder import PlateRequest, build_plate
+    from plates.config import PlateConfig
+
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match=r"wide > plate.limits.max_width_mm=420.0.*3500 cells.*max_dots=3000") as exc:
+        build_plate(PlateRequest("big", "en", ["the quick brown fox " * 250]), PlateConfig())
+    assert time.perf_counter() - t0 < 5  # refused at layout: no mesh was built
+    fit = int(re.search(r"plate.max_cells_per_line=(\d+)", str(exc.value)).group(1))
+    ok = build_plate(PlateRequest("ok", "en", ["the quick brown fox " * 3]), PlateConfig(max_cells_per_line=fit,
+                                                                                          wrap=True))
+    assert ok.bounds_mm[2] - ok.bounds_mm[0] <= 420.0 and max(len(line.cells) for line in ok.lines) <= fit
+    wide = PlateConfig(max_cells_per_line=fit + 1, wrap=True)
+    with pytest.raises(ValueError, match="max_width_mm"):  # the suggestion is the largest that fits
+        build_plate(PlateRequest("w", "en", ["the quick brown fox jumps " * 4]), wide)
+    with pytest.raises(ValueError, match=r"high > plate.limits.max_height_mm=297.0 \(60 lines; 28 fit"):
+        build_plate(PlateRequest("tall", "en", ["hello world"] * 60), PlateConfig())
+    big = PlateConfig()
+    big.limits.max_height_mm = 700.0
+    assert len(build_plate(PlateRequest("tall", "en", ["hello world"] * 60), big).lines) == 60  # raised on purpose
+    with pytest.raises(ValueError, match="plate.limits.max_dots=0"):
+        PlateConfig().limits.__class__(max_dots=0)

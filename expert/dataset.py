@@ -129,6 +129,28 @@ def decode_png(data: bytes) -> np.ndarray:
     return img
 
 
+def decode_images(table: pa.Table, file: str, shape: tuple[int, int] | None = (400, 700)) -> np.ndarray:
+    """Every ``observation.image`` of ``table`` as ``(N, H, W)`` uint8.
+
+    Raises:
+        DatasetError: naming the file, row (the frame's ``index``), episode and frame of an image that
+            does not decode or has another shape.
+    """
+    cells = table.column("observation.image").to_pylist()
+    where = zip(*(table.column(n).to_pylist() for n in ("index", "episode_index", "frame_index")), strict=True)
+    out = []
+    for cell, (row, ep, fr) in zip(cells, where, strict=True):
+        img = cv2.imdecode(np.frombuffer(cell["bytes"] or b"", np.uint8), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise DatasetError(f"{file} row {row} (episode {ep}, frame {fr}): observation.image does not decode "
+                               f"as a PNG ({len(cell['bytes'] or b'')} bytes)")
+        if shape is not None and img.shape != shape:
+            raise DatasetError(f"{file} row {row} (episode {ep}, frame {fr}): observation.image is "
+                               f"{img.shape}, expected {shape} (height, width)")
+        out.append(img)
+    return np.stack(out) if out else np.zeros((0, *(shape or (400, 700))), np.uint8)
+
+
 def table_bytes(table: pa.Table) -> bytes:
     """Parquet bytes of a table (zstd, no statistics that depend on write time)."""
     sink = pa.BufferOutputStream()
@@ -176,6 +198,24 @@ def features() -> dict:
     return f
 
 
+def tasks_table(tasks: list[str]) -> pa.Table:
+    """``meta/tasks.parquet`` as LeRobot reads it: a frame indexed by the task text, column ``task_index``.
+
+    LeRobot looks a frame's task up as ``tasks.iloc[task_index].name`` after ``pandas.read_parquet``.
+    Written with pyarrow and the pandas metadata that makes ``task`` the index (pandas is not needed
+    to write it; the tests read it back with pandas).
+    """
+    table = pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()), "task": pa.array(tasks, pa.string())})
+    meta = {"index_columns": ["task"], "column_indexes": [{"name": None, "field_name": None, "pandas_type": "unicode",
+                                                          "numpy_type": "object", "metadata": {"encoding": "UTF-8"}}],
+            "columns": [{"name": "task_index", "field_name": "task_index", "pandas_type": "int64",
+                         "numpy_type": "int64", "metadata": None},
+                        {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object",
+                         "metadata": None}],
+            "creator": {"library": "pyarrow", "version": pa.__version__}, "pandas_version": "2.2.0"}
+    return table.replace_schema_metadata({b"pandas": json.dumps(meta).encode("utf-8")})
+
+
 def _vector_stats(values: np.ndarray) -> dict:
     values = np.asarray(values, dtype=np.float64).reshape(len(values), -1)
     if len(values) == 0:
@@ -187,7 +227,9 @@ def _vector_stats(values: np.ndarray) -> dict:
 def compute_stats(frames: pa.Table) -> dict:
     """``stats.json``: per-feature statistics, image statistics and the normaliser s."""
     stats = {}
-    for name in ("observation.state", "action", "quality", "observation.pose_measured", "defects", "sim.force_n"):
+    for name, spec in features().items():  # every numeric feature, as LeRobot's statistics cover them
+        if spec["dtype"] in ("string", "image") or name not in frames.schema.names:
+            continue
         stats[name] = _vector_stats(np.array(frames.column(name).to_pylist(), dtype=np.float64))
     # image mean/std over all pixels, scaled to [0, 1] as LeRobot does, shape (c, 1, 1)
     total, total2, count = 0.0, 0.0, 0
@@ -254,8 +296,8 @@ class BrailleDataset:
             raise ValueError(f"split={name!r}: allowed {sorted(self.info['splits'])}")
         mask = np.array(self.frames.column("split").to_pylist()) == name
         t = self.frames.filter(pa.array(mask))
-        images = (np.stack([decode_png(c["bytes"]) for c in t.column("observation.image").to_pylist()])
-                  if with_images and t.num_rows else np.zeros((0, 400, 700), np.uint8))
+        images = (decode_images(t, str(self.root / DATA_FILE)) if with_images
+                  else np.zeros((0, 400, 700), np.uint8))
         return SplitArrays(
             images=images,
             state=np.array(t.column("observation.state").to_pylist(), np.float32).reshape(-1, 6),
@@ -305,6 +347,13 @@ def validate_dataset(root: Path) -> list[str]:
         if q[b - 1] != 1 or np.any(q[a : b - 1] != 0) or np.any(act[b - 1] != 0):
             problems.append(f"episode {row['episode_index']}: q*/Δu* semantics violated (last frame must be the "
                             "accepted one with Δu* = 0)")
+    shape = tuple(info.get("features", {}).get("observation.image", {}).get("shape", [400, 700, 1])[:2])
+    for start in range(0, frames.num_rows, 256):  # every image decodes, in bounded memory
+        try:
+            decode_images(frames.slice(start, 256), DATA_FILE, shape)
+        except DatasetError as exc:
+            problems.append(str(exc))
+            break
     return problems
 
 
@@ -374,7 +423,7 @@ def write_dataset(final: Path, frames: pa.Table, unaccepted: pa.Table, provenanc
         tmp.chmod(public_mode(directory=True))
         atomic_write_table(tmp / DATA_FILE, frames)
         atomic_write_table(tmp / EPISODES_FILE, episodes)
-        atomic_write_table(tmp / TASKS_FILE, pa.table({"task": [TASK], "task_index": pa.array([0], pa.int64())}))
+        atomic_write_table(tmp / TASKS_FILE, tasks_table([TASK]))
         atomic_write_table(tmp / UNACCEPTED_FILE, unaccepted)
         atomic_write_json(tmp / "meta" / "info.json", info)
         atomic_write_json(tmp / "meta" / "stats.json", compute_stats(frames))

@@ -173,3 +173,23 @@ def test_the_format_writer_and_reader_agree_on_a_synthetic_dataset(synthetic_dat
     with pytest.raises(DatasetError, match="q\\*/Δu\\* semantics violated"):
         write_dataset(tmp_path / "bad", frames, frames.slice(0, 0).select(frames.schema.names[:-2]), {})
     assert not (tmp_path / "bad").exists() and not list(tmp_path.glob(".bad.*"))
+
+
+def test_lerobot_conventions_tasks_index_and_stats_of_every_numeric_feature(quick_dataset):
+    """tasks.parquet reads as LeRobot reads it (the task text as the index); stats of every numeric feature."""
+    import pandas as pd
+
+    from expert.dataset import TASK, features
+
+    root, _ = quick_dataset
+    tasks = pd.read_parquet(root / "dataset" / "meta" / "tasks.parquet")
+    assert list(tasks.columns) == ["task_index"] and tasks.index.name == "task"
+    assert tasks.iloc[0].name == TASK and int(tasks.loc[TASK, "task_index"]) == 0  # what LeRobot's __getitem__ does
+    stats = json.loads((root / "dataset" / "meta" / "stats.json").read_text())
+    numeric = [n for n, f in features().items() if f["dtype"] not in ("string", "image")]
+    assert set(numeric) <= set(stats), set(numeric) - set(stats)
+    frames = json.loads((root / "dataset" / "meta" / "info.json").read_text())["total_frames"]
+    for name in ("attempt", "collection", "line", "location"):
+        assert stats[name]["count"] == [frames] and len(stats[name]["mean"]) == 1
+        assert stats[name]["min"][0] <= stats[name]["mean"][0] <= stats[name]["max"][0]
+    assert stats["action"]["std"][5] == 0.0  # yaw is never corrected: a constant dimension by design (docs)

@@ -80,3 +80,25 @@ def test_a_press_at_a_location_that_does_not_exist_writes_nothing(tmp_path):
         with pytest.raises(ValueError, match=match):
             press_sweep(PressAppConfig(**bad), tmp_path)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_image_that_does_not_decode_is_named_by_validate_and_by_the_loader(synthetic_dataset, tmp_path):
+    import pyarrow as pa
+
+    from common.io import sha256
+    from expert.dataset import DATA_FILE, BrailleDataset, DatasetError, read_table, table_bytes, validate_dataset
+
+    ds = tmp_path / "ds"
+    shutil.copytree(synthetic_dataset, ds)
+    t = read_table(ds / DATA_FILE)
+    rows = t.to_pylist()
+    victim = next(i for i, r in enumerate(rows) if r["split"] == "train" and r["frame_index"] == 1)
+    rows[victim]["observation.image"] = {"bytes": b"\x89PNG not really", "path": None}
+    (ds / DATA_FILE).write_bytes(table_bytes(pa.Table.from_pylist(rows, schema=t.schema)))
+    sums = json.loads((ds / "meta" / "checksums.json").read_text())
+    sums[DATA_FILE] = sha256(ds / DATA_FILE)  # the bytes are "valid": only decoding can tell
+    (ds / "meta" / "checksums.json").write_text(json.dumps(sums))
+    where = rf"{DATA_FILE} row {victim} \(episode {rows[victim]['episode_index']}, frame 1\)"
+    assert any(__import__("re").search(where + ".*does not decode", p) for p in validate_dataset(ds))
+    with pytest.raises(DatasetError, match=where):
+        BrailleDataset(ds).split("train")

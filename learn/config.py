@@ -29,6 +29,9 @@ class TrainConfig:
     max_batches_per_epoch: int | None = None
     flip_augment: bool = False  # mirror training images along x / y with their corrections (learn.data.flip_batch)
     schedule: str = "constant"  # learning rate: constant (the paper) or cosine (to 0 over the epochs)
+    # privileged supervision, training only: weight of a BCE head on which of the five defects the twin's
+    # inspector found in the image (0: off, the paper's two heads only); the deployed policy has no such head
+    aux_defects: float = 0.0
 
     def __post_init__(self) -> None:
         if len(self.input_size) != 2 or not all(16 <= v <= 2048 for v in self.input_size):
@@ -40,6 +43,8 @@ class TrainConfig:
             raise ValueError(f"train.epochs={self.epochs}: allowed 1..1000")
         if not 2 <= self.batch_size <= 4096:
             raise ValueError(f"train.batch_size={self.batch_size}: allowed 2..4096")
+        if not 0 <= self.aux_defects < 100:
+            raise ValueError(f"train.aux_defects={self.aux_defects}: allowed 0 <= value < 100")
         for name in ("lr", "weight_decay", "beta"):
             if not 0 < getattr(self, name) < 10:
                 raise ValueError(f"train.{name}={getattr(self, name)}: allowed 0 < value < 10")

@@ -64,6 +64,7 @@ class TactileDataset(Dataset):
                                                                            np.float32))
         self.quality = torch.from_numpy(arrays.quality.astype(np.float32))
         self.action = torch.from_numpy(arrays.action[:, cols].astype(np.float32))
+        self.defects = torch.from_numpy((np.asarray(arrays.defects) > 0).astype(np.float32))  # (N, 5) present?
         self.groups = arrays.episode_index.copy()
 
     def __len__(self) -> int:

@@ -45,7 +45,8 @@ def find_imagenet_weights(pretrained: str | None) -> Path | None:
 class MultiHeadPolicy(nn.Module):
     """``forward(image (B,1,H,W)) → (quality logit (B,), normalised correction (B, K))``."""
 
-    def __init__(self, n_components: int = 5, in_channels: int = 1, pretrained: str | None = None, hidden: int = 256):
+    def __init__(self, n_components: int = 5, in_channels: int = 1, pretrained: str | None = None, hidden: int = 256,
+                 n_aux: int = 0):
         super().__init__()
         trunk = torchvision.models.resnet18(weights=None)
         weights = find_imagenet_weights(pretrained)
@@ -67,8 +68,23 @@ class MultiHeadPolicy(nn.Module):
         self.trunk = trunk
         self.quality = nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 1))
         self.correction = nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, n_components))
+        # training only: a head on what the twin knows and an expert cannot see (see forward_train); the
+        # deployed policy is built without it (learn.closed_loop.policy drops its weights)
+        self.aux = (nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, n_aux))
+                    if n_aux else None)
 
     def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Quality logits (B,) and normalised corrections (B, K)."""
         features = self.trunk(image)  # (B, 512)
         return self.quality(features).squeeze(-1), self.correction(features)
+
+    def forward_train(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """As :meth:`forward`, plus the auxiliary head's logits (B, n_aux) (``None`` without one)."""
+        features = self.trunk(image)
+        aux = self.aux(features) if self.aux is not None else None
+        return self.quality(features).squeeze(-1), self.correction(features), aux
+
+
+def deployed_state(state: dict) -> dict:
+    """A checkpoint's weights without the training-only auxiliary head (what the closed loop runs)."""
+    return {k: v for k, v in state.items() if not k.startswith("aux.")}

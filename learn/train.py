@@ -20,11 +20,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F  # noqa: N812 - the usual alias
 from tqdm import tqdm
 
 from common.io import atomic_write_json, sha256
 from common.stamp import STAMP, claim, config_hash, differences, fingerprint
-from expert.dataset import POSE_NAMES, BrailleDataset
+from expert.dataset import DEFECT_NAMES, POSE_NAMES, BrailleDataset
 from learn import checkpoint
 from learn.config import TrainAppConfig, TrainConfig
 from learn.data import GroupBalancedSampler, TactileDataset, flip_batch
@@ -148,7 +149,8 @@ def train(app: TrainAppConfig, out: Path) -> dict:
         raise ValueError(f"dataset={app.dataset}: no training frames")
     s_np = normaliser(ds, list(cfg.components))
     s = torch.from_numpy(s_np).to(device)
-    model = MultiHeadPolicy(len(cfg.components), pretrained=cfg.pretrained).to(device)
+    n_aux = len(DEFECT_NAMES) if cfg.aux_defects > 0 else 0
+    model = MultiHeadPolicy(len(cfg.components), pretrained=cfg.pretrained, n_aux=n_aux).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     start, best = 0, math.inf
     history: list[dict] = []
@@ -201,8 +203,11 @@ def train(app: TrainAppConfig, out: Path) -> dict:
             if cfg.flip_augment:
                 img, du = flip_batch(img, du, list(cfg.components), flips)
             img, q, du = img.to(device), q.to(device), du.to(device)
-            q_logit, pred = model(img)
+            q_logit, pred, aux = model.forward_train(img)
             loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
+            if aux is not None:  # privileged: which defects the inspector found (flips keep them)
+                loss = loss + cfg.aux_defects * F.binary_cross_entropy_with_logits(
+                    aux, data["train"].defects[idx].to(device))
             if not torch.isfinite(loss):
                 raise FloatingPointError(
                     f"non-finite loss {loss.item()} at epoch {epoch + 1}, batch {b} (frames {idx}); lower train.lr "

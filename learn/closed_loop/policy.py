@@ -18,7 +18,7 @@ import torch
 from torch.fx.experimental.optimization import fuse
 
 from learn.data import preprocess
-from learn.model import MultiHeadPolicy
+from learn.model import MultiHeadPolicy, deployed_state
 
 COMPONENT_INDEX = {"x_mm": 0, "y_mm": 1, "z_mm": 2, "roll_deg": 3, "pitch_deg": 4, "yaw_deg": 5}
 
@@ -35,7 +35,7 @@ class Policy:
         self.batch_size = int(batch_size)
         self.device = torch.device(device)
         model = MultiHeadPolicy(len(self.components), pretrained=None).eval()
-        model.load_state_dict(ck["model"])
+        model.load_state_dict(deployed_state(ck["model"]))  # the image in, (q̂, Δû) out: no privileged head
         self.model = fuse(model).to(self.device, memory_format=torch.channels_last)
         self._index = [COMPONENT_INDEX[c] for c in self.components]
 

@@ -126,3 +126,29 @@ def test_cosine_schedule_decays_the_learning_rate_per_batch(synthetic_dataset, t
     # the last batch of the last epoch: lr·½(1 + cos(π·(1 + (n − 1)/n)/2))
     assert lr == pytest.approx(1e-3 * 0.5 * (1 + math.cos(math.pi * (1 + (n - 1) / n) / 2)), rel=1e-9)
     assert lr < 1e-3 * 0.2
+
+
+def test_privileged_defect_head_trains_the_trunk_and_is_not_deployed(short_run, synthetic_dataset, tmp_path):
+    """train.aux_defects adds a training-only head on the inspector's defects; the closed loop never sees it."""
+    import numpy as np
+    import torch
+
+    from learn import checkpoint
+    from learn.closed_loop.policy import Policy
+
+    _, out, _ = short_run
+    cfg = train_config(f"dataset={synthetic_dataset}", "train.epochs=2", "train.input_size=[112,64]",
+                       "train.batch_size=4", "progress=false", "train.pretrained=null", "record=false",
+                       "train.aux_defects=1.0")
+    train(cfg, tmp_path)
+    ck = checkpoint.load(tmp_path / "policy.pt")
+    plain = checkpoint.load(out / "last.pt" if not (out / "policy.pt").is_file() else out / "policy.pt")
+    assert any(k.startswith("aux.") for k in ck["model"]) and not any(k.startswith("aux.") for k in plain["model"])
+    trunk = "trunk.conv1.weight"
+    assert not torch.equal(ck["model"][trunk], plain["model"][trunk])  # the same seed, another trunk: it was used
+    policy = Policy(ck)
+    assert not hasattr(policy.model, "aux") or getattr(policy.model, "aux", None) is None
+    q, du = policy(np.full((400, 700), 128, np.uint8))
+    assert 0 < q < 1 and du.shape == (6,)
+    with pytest.raises(ValueError, match="train.aux_defects"):
+        train_config("train.aux_defects=-1")

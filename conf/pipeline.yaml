@@ -1,5 +1,5 @@
 # braille-pipeline: plates → collect → train → read (all strategies) → report.
-#   braille-pipeline                          # the paper's design at CPU scale (≈ 12 min on 2 cores)
+#   braille-pipeline                          # the paper's design at CPU scale (≈ 9 min on 2 cores)
 #   braille-pipeline pipeline=quick           # minutes
 #   braille-pipeline pipeline=paper           # full scale, GPU for training
 defaults:

@@ -30,6 +30,40 @@ def f1_and_error(q_hat: np.ndarray, q_true: np.ndarray, tau: float = 0.8) -> tup
     return f1, err
 
 
+def precision_recall(q_hat: np.ndarray, q_true: np.ndarray, taus: np.ndarray | None = None) -> dict:
+    """The quality head's threshold trade: precision and recall of the *acceptable* class per τ.
+
+    Precision = 1 − the share of accepted images that are defective (a false acceptance keeps a
+    defective image); recall = the share of acceptable images kept (a false rejection costs a
+    re-press). Also the area under the ROC curve (ranking quality, threshold-free) and the average
+    precision. ``taus`` default 0.05, 0.10, …, 0.95 (τq = 0.8 is the paper's operating point).
+    """
+    q_hat, true = np.asarray(q_hat, np.float64), np.asarray(q_true) >= 0.5
+    taus = np.round(np.arange(0.05, 0.951, 0.05), 2) if taus is None else np.asarray(taus)
+    rows = []
+    for tau in taus:
+        pred = q_hat >= tau
+        tp, fp, fn = int((pred & true).sum()), int((pred & ~true).sum()), int((~pred & true).sum())
+        rows.append({"tau": float(tau), "precision": round(tp / (tp + fp), 4) if tp + fp else 1.0,
+                     "recall": round(tp / (tp + fn), 4) if tp + fn else 0.0, "false_acceptances": fp,
+                     "false_rejections": fn})
+    n_pos, n_neg = int(true.sum()), int((~true).sum())
+    auc = ap = None
+    if n_pos and n_neg:
+        order = np.argsort(q_hat, kind="stable")
+        ranks = np.empty(len(q_hat))
+        ranks[order] = np.arange(1, len(q_hat) + 1)
+        for v in np.unique(q_hat):  # ties share their mean rank
+            tied = q_hat == v
+            ranks[tied] = ranks[tied].mean()
+        auc = round(float((ranks[true].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg)), 4)
+        desc = np.argsort(-q_hat, kind="stable")
+        hits = true[desc]
+        prec_at = np.cumsum(hits) / np.arange(1, len(hits) + 1)
+        ap = round(float((prec_at * hits).sum() / n_pos), 4)
+    return {"curve": rows, "roc_auc": auc, "average_precision": ap}
+
+
 def r2(pred: np.ndarray, true: np.ndarray) -> float:
     """Coefficient of determination of one component."""
     ss_res = float(((true - pred) ** 2).sum())
@@ -56,6 +90,7 @@ def table1(q_hat: np.ndarray, q_true: np.ndarray, du_pred: np.ndarray, du_true: 
                             for k, c in enumerate(components)}
     out["n_test_images"] = len(q_true)
     out["n_rejected"] = int(rej.sum())
+    out["quality_pr"] = precision_recall(q_hat, q_true)
     return out
 
 
@@ -71,4 +106,12 @@ def table1_markdown(ours: dict, profile: str) -> str:
                                                  else v <= PAPER_TABLE1[key]) else "no")
         lines.append(f"| {label} | {PAPER_TABLE1[key]} | {'—' if v is None else v} | {meets} |")
     lines += ["", f"{ours['n_test_images']} test images ({ours['n_rejected']} rejected)."]
+    pr = ours.get("quality_pr")
+    if pr:
+        lines += ["", f"Quality head, threshold-free: ROC AUC {pr['roc_auc']}, average precision "
+                  f"{pr['average_precision']}. The trade at a few thresholds (τq = 0.8 is the paper's):", "",
+                  "| τq | precision | recall | false acceptances | false rejections |", "|---|---|---|---|---|"]
+        lines += [f"| {r['tau']:.2f} | {r['precision']:.3f} | {r['recall']:.3f} | {r['false_acceptances']} | "
+                  f"{r['false_rejections']} |" for r in pr["curve"] if round(r["tau"] * 20) % 2 == 0 or
+                  abs(r["tau"] - 0.8) < 1e-9]
     return "\n".join(lines) + "\n"

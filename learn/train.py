@@ -255,7 +255,29 @@ def train(app: TrainAppConfig, out: Path) -> dict:
                "train_images": len(data["train"]), "validation_images": len(val) if val is not None else 0}
     (out / "table1.json").write_text(json.dumps(result, indent=1))
     (out / "table1.md").write_text(table1_markdown(result, cfg.profile))
+    write_pr_curve(result["quality_pr"], cfg.tau_q, out)
     return result
+
+
+def write_pr_curve(pr: dict, tau_q: float, out: Path) -> None:
+    """``pr_curve.png``: the quality head's precision against recall over τ, the operating point marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = pr["curve"]
+    fig, ax = plt.subplots(figsize=(4.5, 4))
+    ax.plot([r["recall"] for r in rows], [r["precision"] for r in rows], "o-", ms=3)
+    op = min(rows, key=lambda r: abs(r["tau"] - tau_q))
+    ax.plot(op["recall"], op["precision"], "rs", label=f"τq = {op['tau']:.2f}")
+    ax.set_xlabel("recall (acceptable images kept)")
+    ax.set_ylabel("precision (accepted images that are acceptable)")
+    ax.set_title(f"quality head: ROC AUC {pr['roc_auc']}, AP {pr['average_precision']}")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "pr_curve.png", dpi=100)
+    plt.close(fig)
 
 
 def write_curves(history: list[dict], out: Path) -> None:

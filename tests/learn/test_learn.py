@@ -93,6 +93,24 @@ def test_metrics_against_hand_computed_values():
     assert t["pitch_mae_deg"] == pytest.approx(0.0) and t["n_rejected"] == 2
 
 
+def test_precision_recall_and_auc_against_hand_computed_values():
+    from learn.metrics import precision_recall
+
+    q_hat = np.array([0.9, 0.85, 0.2, 0.95, 0.1])
+    q = np.array([1, 0, 0, 1, 1])
+    pr = precision_recall(q_hat, q, taus=[0.8, 0.15])
+    at = {r["tau"]: r for r in pr["curve"]}
+    assert at[0.8]["precision"] == pytest.approx(2 / 3, abs=1e-4)
+    assert at[0.8]["recall"] == pytest.approx(2 / 3, abs=1e-4)
+    assert (at[0.8]["false_acceptances"], at[0.8]["false_rejections"]) == (1, 1)
+    assert at[0.15]["precision"] == pytest.approx(2 / 4) and at[0.15]["recall"] == pytest.approx(2 / 3, abs=1e-4)
+    # positives' scores 0.9, 0.95, 0.1 against negatives 0.85, 0.2: 4 of 6 pairs ordered right
+    assert pr["roc_auc"] == pytest.approx(4 / 6, abs=1e-4)
+    # ranked 0.95+, 0.9+, 0.85-, 0.2-, 0.1+: AP = (1 + 1 + 3/5) / 3
+    assert pr["average_precision"] == pytest.approx((1 + 1 + 0.6) / 3, abs=1e-4)
+    assert len(precision_recall(q_hat, q)["curve"]) == 19
+
+
 @pytest.fixture(scope="module")
 def tiny(synthetic_dataset):
     ds = BrailleDataset(synthetic_dataset)

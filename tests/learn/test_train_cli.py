@@ -36,13 +36,19 @@ def short_run(synthetic_dataset, tmp_path_factory):
 
 def test_training_writes_everything_and_table1(short_run):
     result, out, _ = short_run
-    for name in ("policy.pt", "last.pt", "curves.csv", "curves.png", "table1.json", "table1.md", "train.rrd"):
+    for name in ("policy.pt", "last.pt", "curves.csv", "curves.png", "table1.json", "table1.md", "train.rrd",
+                 "pr_curve.png"):
         assert (out / name).is_file(), name
     t1 = json.loads((out / "table1.json").read_text())
     assert set(["quality_f1", "quality_error", "pos_mae_mm", "roll_mae_deg", "pitch_mae_deg", "mean_r2",
                 "n_test_images"]) <= set(t1)
     assert t1["n_test_images"] == result["n_test_images"] > 0
     assert "| Quality F1 (%) | 92.8 |" in (out / "table1.md").read_text()
+    pr = t1["quality_pr"]
+    at = {r["tau"]: r for r in pr["curve"]}
+    assert at[0.8]["false_acceptances"] + at[0.8]["false_rejections"] == round(t1["quality_error"] / 100 *
+                                                                               t1["n_test_images"])
+    assert "ROC AUC" in (out / "table1.md").read_text()
     assert len((out / "curves.csv").read_text().strip().splitlines()) == 3  # header + 2 epochs
 
 

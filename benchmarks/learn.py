@@ -24,11 +24,15 @@ from learn.loss import multi_head_loss
 from learn.model import MultiHeadPolicy
 
 
-def train_rate(size: tuple[int, int], steps: int, device: torch.device, batch: int = 16) -> float:
+def train_rate(size: tuple[int, int], steps: int, device: torch.device, batch: int = 16,
+               channels_last: bool = False) -> float:
     model = MultiHeadPolicy(5).to(device)
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-4, weight_decay=1e-4)
     w, h = size
     img = torch.rand(batch, 1, h, w, device=device)
+    if channels_last:
+        model = model.to(memory_format=torch.channels_last)
+        img = img.contiguous(memory_format=torch.channels_last)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4, weight_decay=1e-4)
     q = (torch.rand(batch, device=device) > 0.5).float()
     du = torch.randn(batch, 5, device=device)
     s = torch.ones(5, device=device)
@@ -86,6 +90,10 @@ def main() -> None:
         "python": platform.python_version(),
         "train_images_per_s": {"224x128": round(train_rate(cpu_size, args.steps, device), 2),
                                "700x400": round(train_rate(full, max(2, args.steps // 2), device), 2)},
+        # the same training step in channels-last layout, measured alternately with the default (3 pairs)
+        "train_224x128_default_vs_channels_last": [
+            [round(train_rate(cpu_size, args.steps, device, channels_last=cl), 2) for cl in (False, True)]
+            for _ in range(3)],
         "inference_ms_per_image": {"224x128": round(inference(cpu_size, device, 16), 3),
                                    "700x400": round(inference(full, device, 16), 3)},
         "closed_loop_batch1_ms": {"224x128": round(closed_loop_latency(cpu_size, device), 3),

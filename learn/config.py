@@ -32,6 +32,7 @@ class TrainConfig:
     # privileged supervision, training only: weight of a BCE head on which of the five defects the twin's
     # inspector found in the image (0: off, the paper's two heads only); the deployed policy has no such head
     aux_defects: float = 0.0
+    channels_last: bool = False  # train in channels-last layout (CPU: 1.25–1.8× images/s, benchmarks/learn.py)
 
     def __post_init__(self) -> None:
         if len(self.input_size) != 2 or not all(16 <= v <= 2048 for v in self.input_size):

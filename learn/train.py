@@ -151,6 +151,8 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     s = torch.from_numpy(s_np).to(device)
     n_aux = len(DEFECT_NAMES) if cfg.aux_defects > 0 else 0
     model = MultiHeadPolicy(len(cfg.components), pretrained=cfg.pretrained, n_aux=n_aux).to(device)
+    layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
+    model = model.to(memory_format=layout)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     start, best = 0, math.inf
     history: list[dict] = []
@@ -202,7 +204,7 @@ def train(app: TrainAppConfig, out: Path) -> dict:
             img, q, du = data["train"][idx]
             if cfg.flip_augment:
                 img, du = flip_batch(img, du, list(cfg.components), flips)
-            img, q, du = img.to(device), q.to(device), du.to(device)
+            img, q, du = img.to(device).contiguous(memory_format=layout), q.to(device), du.to(device)
             q_logit, pred, aux = model.forward_train(img)
             loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
             if aux is not None:  # privileged: which defects the inspector found (flips keep them)

@@ -158,3 +158,17 @@ def test_privileged_defect_head_trains_the_trunk_and_is_not_deployed(short_run, 
     assert 0 < q < 1 and du.shape == (6,)
     with pytest.raises(ValueError, match="train.aux_defects"):
         train_config("train.aux_defects=-1")
+
+
+def test_channels_last_training_runs_and_its_checkpoint_reads_as_usual(synthetic_dataset, tmp_path):
+    from learn import checkpoint
+    from learn.closed_loop.policy import Policy
+
+    cfg = train_config(f"dataset={synthetic_dataset}", "train.epochs=1", "train.input_size=[112,64]",
+                       "train.batch_size=4", "progress=false", "train.pretrained=null", "record=false",
+                       "train.channels_last=true")
+    result = train(cfg, tmp_path)
+    assert result["n_test_images"] > 0
+    ck = checkpoint.load(tmp_path / "policy.pt")
+    assert ck["config"]["channels_last"] is True and 0 < Policy(ck)(__import__("numpy").zeros((400, 700),
+                                                                                          "uint8"))[0] < 1

@@ -19,6 +19,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from common.io import atomic_write_json
+from common.stamp import RunMismatchError, config_hash, differences, fingerprint
 from plates.config import PlateConfig, PlatesAppConfig
 from plates.corpus import corpus, select
 from plates.geometry import DEFAULT_PRESET
@@ -129,21 +130,57 @@ def index_entry(plate: Plate, cfg: PlatesAppConfig) -> dict:
     }
 
 
+def plate_fingerprint(req: PlateRequest, cfg: PlatesAppConfig) -> dict:
+    """What one plate's files depend on (:mod:`common.stamp`): its text and its build settings.
+
+    The plate, mesh, height-map and window settings count; the selection of other plates, previews
+    and the (unused) seed do not.
+    """
+    return fingerprint(cfg, exclude=("preview", "corpus", "seed", "plate.lines", "plate.text_file", "plate.plate_id",
+                                     "plate.language"),
+                       extra={"plate_id": req.plate_id, "language": req.language, "lines": list(req.lines)})
+
+
 def run(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
-    """Build and write every requested plate; returns the index written to ``plates.json``."""
-    index: dict[str, dict] = {}
+    """Build and write every requested plate; returns the index written to ``plates.json``.
+
+    A plate folder collects plates (one ``braille-plates`` run per plate of one's own is fine). Each
+    entry records the config its plate was built with: asking again for a plate with the same config
+    keeps it (nothing is rebuilt); with another config the run stops before building anything and
+    names the plate and the fields that differ, unless ``overwrite=true`` (that plate is rebuilt).
+
+    Raises:
+        RunMismatchError: a requested plate exists in ``out_dir`` built with another (or no recorded) config.
+    """
+    index_path = out_dir / "plates.json"
+    existing = json.loads(index_path.read_text(encoding="utf-8")) if index_path.is_file() else {}
     reqs = requests_from(cfg)
-    bar = tqdm(reqs, desc="plates", unit="plate", disable=not cfg.progress or len(reqs) < 2)
+    stamps = {req.plate_id: plate_fingerprint(req, cfg) for req in reqs}
+    keep, clashes = {}, []
+    for req in reqs:
+        old = existing.get(req.plate_id)
+        if old is None:
+            continue
+        now = stamps[req.plate_id]
+        if old.get("config_hash") == config_hash(now) and (out_dir / req.plate_id).is_dir():
+            keep[req.plate_id] = old
+        elif not cfg.overwrite:
+            clashes.append(f"{req.plate_id} ({differences(old['config'], now)})" if "config" in old
+                           else f"{req.plate_id} (built with no recorded config)")
+    if clashes:
+        raise RunMismatchError(f"out_dir={out_dir} holds plates built with another config: {'; '.join(clashes)}. "
+                               "To keep them, write elsewhere (out_dir=...); to rebuild them, overwrite=true")
+    index: dict[str, dict] = dict(keep)
+    todo = [r for r in reqs if r.plate_id not in keep]
+    bar = tqdm(todo, desc="plates", unit="plate", disable=not cfg.progress or len(todo) < 2)
     for req in bar:
         t0 = time.perf_counter()
         plate = build_plate(req, cfg.plate)
         write_plate_dir(out_dir, plate.plate_id, plate_files(plate, cfg))
-        index[plate.plate_id] = index_entry(plate, cfg) | {"seconds": round(time.perf_counter() - t0, 3)}
+        index[plate.plate_id] = index_entry(plate, cfg) | {"seconds": round(time.perf_counter() - t0, 3),
+                                                           "config_hash": config_hash(stamps[req.plate_id]),
+                                                           "config": stamps[req.plate_id]}
         bar.set_postfix(plate=plate.plate_id, dots=len(plate.dot_centres()))
-    existing = {}
-    index_path = out_dir / "plates.json"
-    if index_path.is_file():
-        existing = json.loads(index_path.read_text(encoding="utf-8"))
     atomic_write_json(index_path, existing | index, sort_keys=False)
     return index
 

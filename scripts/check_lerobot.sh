@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv-lerobot/bin/python ]; then
-  python3.11 -m venv .venv-lerobot
+  "${PYTHON:-python3}" -m venv .venv-lerobot
   .venv-lerobot/bin/pip install -q "lerobot-dataset==0.4.4" "torch>=2.5,<2.15" "torchvision>=0.20,<0.30"
 fi
 .venv-lerobot/bin/python scripts/check_lerobot.py "${1:-outputs/pipeline/collect/dataset}"

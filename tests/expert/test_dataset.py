@@ -193,3 +193,19 @@ def test_lerobot_conventions_tasks_index_and_stats_of_every_numeric_feature(quic
         assert stats[name]["count"] == [frames] and len(stats[name]["mean"]) == 1
         assert stats[name]["min"][0] <= stats[name]["mean"][0] <= stats[name]["max"][0]
     assert stats["action"]["std"][5] == 0.0  # yaw is never corrected: a constant dimension by design (docs)
+
+
+@pytest.mark.slow
+def test_lerobots_own_loader_reads_the_dataset(quick_dataset):
+    """LeRobot's own LeRobotDataset (lerobot-dataset 0.4.4) loads the dataset as LeRobot users expect.
+
+    It runs in .venv-lerobot (its pins would downgrade this venv): counts, item["task"] is the task
+    text, image shape, stats of every numeric feature.
+    """
+    from pathlib import Path
+
+    root, _ = quick_dataset
+    script = Path(__file__).resolve().parents[2] / "scripts" / "check_lerobot.sh"
+    proc = subprocess.run(["bash", str(script), str(root / "dataset")], capture_output=True, text=True, timeout=1800)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "LeRobotDataset loads" in proc.stdout and "9 episodes" in proc.stdout

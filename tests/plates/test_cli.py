@@ -61,7 +61,14 @@ def test_failed_plate_writes_nothing(tmp_path):
 
 def test_rewrite_replaces_a_plate_atomically(tmp_path):
     run(config("plate.lines=[first]", "plate.plate_id=p", "preview=false"), tmp_path)
-    run(config("plate.lines=[second]", "plate.plate_id=p", "preview=false"), tmp_path)
+    from common.stamp import RunMismatchError
+
+    with pytest.raises(RunMismatchError, match=r"p \(lines: \['first'\] → \['second'\]\).*overwrite=true"):
+        run(config("plate.lines=[second]", "plate.plate_id=p", "preview=false"), tmp_path)  # issue 17: named, kept
+    assert load_plate(tmp_path / "p").lines[0].text == "first"
+    again = run(config("plate.lines=[first]", "plate.plate_id=p", "preview=false"), tmp_path)
+    assert "config_hash" in again["p"]  # the same config: kept as built, nothing rebuilt
+    run(config("plate.lines=[second]", "plate.plate_id=p", "preview=false", "overwrite=true"), tmp_path)
     assert load_plate(tmp_path / "p").lines[0].text == "second"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["p", "plates.json"]  # no temporaries left
 

@@ -1,4 +1,4 @@
-# braille-pipeline: plates → collect → train → read (all strategies) → report.
+# braille-pipeline: plates → collect → train → read (all strategies) → decode (line accuracy curve) → report.
 #   braille-pipeline                          # the paper's design at CPU scale (≈ 9 min on 2 cores)
 #   braille-pipeline pipeline=quick           # minutes
 #   braille-pipeline pipeline=paper           # full scale, GPU for training

@@ -1,4 +1,4 @@
-"""``braille-pipeline``: plates → collect → train → read (all strategies) → report, in one command.
+"""``braille-pipeline``: plates → collect → train → read (all strategies) → decode (the decoders' curve) → report.
 
     braille-pipeline                               # pipeline=default: the paper's design at CPU scale
     braille-pipeline pipeline=quick out_dir=outputs/quick-pipeline   # minutes (used by a test)
@@ -30,10 +30,11 @@ from expert.config import CollectAppConfig
 from learn.closed_loop.config import ReadAppConfig
 from learn.config import TrainAppConfig
 from plates.config import PlatesAppConfig
+from reconstruct.cli import DecodeAppConfig
 from twin.perturbation import PerturbationConfig
 
 log = logging.getLogger(__name__)
-STAGES = ("plates", "collect", "train", "read", "report")
+STAGES = ("plates", "collect", "train", "read", "decode", "report")
 
 
 @dataclass
@@ -54,6 +55,7 @@ class PipelineAppConfig(RunConfig):
     collect: CollectAppConfig = field(default_factory=CollectAppConfig)
     train: TrainAppConfig = field(default_factory=TrainAppConfig)
     read: ReadAppConfig = field(default_factory=ReadAppConfig)
+    decode: DecodeAppConfig = field(default_factory=DecodeAppConfig)  # braille-decode on the reading's error model
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -85,7 +87,15 @@ def _stage(cfg: PipelineAppConfig, stage: str, dirs: dict[str, Path]):
         return t, train_fingerprint(t, dataset_id(t.dataset))
     r = cfg.read
     r.policy, r.seed, r.perturbation = str(dirs["train"] / "policy.pt"), cfg.seed, cfg.perturbation
-    return r, read_fingerprint(r)
+    if stage == "read":
+        return r, read_fingerprint(r)
+    from reconstruct.cli import decode_fingerprint
+
+    d = cfg.decode
+    errors = dirs["read"] / "cell_errors.json"
+    d.error_model = str(errors) if errors.is_file() else r.decode.error_model
+    d.decode, d.llm, d.seed, d.progress = r.decode, r.llm, cfg.seed, cfg.progress
+    return d, decode_fingerprint(d)
 
 
 def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
@@ -94,6 +104,7 @@ def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
     from learn.closed_loop.run import run_reading
     from learn.train import train
     from plates.builder import run as plates_run
+    from reconstruct.cli import run_decode_eval
 
     root.mkdir(parents=True, exist_ok=True)
     timings_path = root / "timings.json"
@@ -104,6 +115,7 @@ def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
         "collect": (dirs["collect"] / "summary.json").is_file(),
         "train": (dirs["train"] / "table1.json").is_file(),
         "read": (dirs["read"] / "table2.json").is_file(),
+        "decode": (dirs["decode"] / "decode_eval.json").is_file(),
     }
     for stage in [s for s in STAGES[:-1] if s in cfg.stages]:
         sub, stamp = _stage(cfg, stage, dirs)
@@ -128,6 +140,8 @@ def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
             train(sub, dirs["train"])
         elif stage == "read":
             run_reading(sub, dirs["read"])
+        elif stage == "decode":
+            run_decode_eval(sub, dirs["decode"])
         timings[stage] = round(time.perf_counter() - t0, 1)
         timings_path.write_text(json.dumps(timings, indent=1))
     return write_report(cfg, root, timings)
@@ -146,11 +160,12 @@ def write_report(cfg: PipelineAppConfig, root: Path, timings: dict) -> Path:
                   f"{p['images_per_group']} | 0 |",
                   f"| braille-twin | {o['groups']} | {o['images']} | {o['accepted']} | {o['rejected']} | "
                   f"{o['images_per_group']} | {o['unaccepted_groups']} |", ""]
-    for rel in ("train/table1.md", "read/table2.md"):
+    for rel in ("train/table1.md", "read/table2.md", "decode/decode_eval.md"):
         f = root / rel
         if f.is_file():
             parts += [f.read_text().replace("# ", "## ", 1), ""]
-    figs = [p.relative_to(root) for p in [root / "train" / "curves.png", root / "read" / "table2.png"] if p.is_file()]
+    figs = [p.relative_to(root) for p in [root / "train" / "curves.png", root / "read" / "table2.png",
+                                           root / "decode" / "decode_curve.png"] if p.is_file()]
     figs += sorted(p.relative_to(root) for p in (root / "read" / "figures").glob("*/*.png"))[:12] \
         if (root / "read" / "figures").is_dir() else []
     if figs:

@@ -28,6 +28,6 @@ def test_wheel_ships_configs_and_corpus(tmp_path):
     entry = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(entry).decode()
     scripts = [line.split(" = ")[1] for line in text.splitlines() if " = " in line]
-    assert "plates.cli:main" in scripts and "twin.calibrate_cli:main" in scripts and len(scripts) == 7
+    assert "plates.cli:main" in scripts and "reconstruct.cli:main" in scripts and len(scripts) == 8
     for target in scripts:  # each console script's module is shipped
         assert target.split(":")[0].replace(".", "/") + ".py" in names, target

@@ -20,3 +20,7 @@ read:
   lines: [0]
   strategies: [single, retry, position, full, oracle]
   record: false
+  decode:
+    fit_plates: [en03]             # one validation plate: only the English lexicon is built
+decode:
+  eval: {plates: [en06], true_cell_plates: [en06], accuracies: [0.886, 1.0], samples: 1, jobs: 1}

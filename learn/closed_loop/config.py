@@ -9,7 +9,7 @@ from learn.closed_loop.loop import ReadConfig
 from learn.closed_loop.strategies import strategy_names
 from plates.corpus import corpus
 from reconstruct.cells import CellConfig
-from reconstruct.decode import LLMConfig
+from reconstruct.decode import DecodeConfig, LLMConfig
 from reconstruct.fusion import FusionConfig
 from reconstruct.refine import RefineConfig
 from twin.config import TwinRunConfig
@@ -32,6 +32,7 @@ class ReadAppConfig(TwinRunConfig):
     fusion: FusionConfig = field(default_factory=FusionConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     cells: CellConfig = field(default_factory=CellConfig)
+    decode: DecodeConfig = field(default_factory=DecodeConfig)
     llm: LLMConfig = field(default_factory=LLMConfig)
 
     def __post_init__(self) -> None:
@@ -45,6 +46,8 @@ class ReadAppConfig(TwinRunConfig):
             raise ValueError(f"jobs={self.jobs}: need 1..64 worker processes")
         if not self.lines or len(set(self.lines)) != len(self.lines):
             raise ValueError(f"lines={list(self.lines)}: need at least one line, each once")
+        if self.decode.method == "llm" and not self.llm.base_url:
+            raise ValueError("decode.method=llm: set llm.base_url to an OpenAI-compatible endpoint")
         unknown = [p for p in self.plates if p not in corpus()] if self.plate_dir is None else []
         if unknown:
             raise ValueError(f"plates={list(self.plates)}: unknown {unknown}; corpus plates are {list(corpus())} "

@@ -7,7 +7,7 @@ grid starts where the nominal line starts, registered to the dots found.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -30,12 +30,13 @@ class LineScore:
     line: int
     truth: list[int]
     read: list[int]
-    text: str
+    texts: dict[str, str]  # per decoder (reconstruct.decode.METHODS): the decoded text
     truth_text: str
     acceptable: list[bool]  # per retained location: the inspector's verdict on the kept image
     accepted: list[bool]  # per retained location: q̂ reached τq
     attempts: list[int]  # per retained location: presses made
-    llm_text: str | None = None
+    uncertain: dict[str, bool] = field(default_factory=dict)  # per decoder: flagged uncertain
+    table: str = ""  # the plate's liblouis table
 
     @property
     def exact(self) -> bool:
@@ -59,7 +60,8 @@ class LineResult:
     reading: LineReading
     truth_text: str = ""
     geometry: object = None
-    llm_text: str | None = None
+    decodings: dict[str, Decoded] = field(default_factory=dict)  # every decoder's result (``decoded`` is one)
+    table: str = ""
 
     @property
     def exact(self) -> bool:
@@ -69,13 +71,20 @@ class LineResult:
     def score(self) -> LineScore:
         """The line's Table II record."""
         r = self.reading.retained
-        return LineScore(self.plate_id, self.language, self.line, list(self.truth), list(self.read), self.decoded.text,
-                         self.truth_text, [x.inspection.acceptable for x in r], [x.accepted for x in r],
-                         [x.attempts for x in r], self.llm_text)
+        decodings = self.decodings or {self.decoded.method: self.decoded}
+        return LineScore(self.plate_id, self.language, self.line, list(self.truth), list(self.read),
+                         {k: d.text for k, d in decodings.items()}, self.truth_text,
+                         [x.inspection.acceptable for x in r], [x.accepted for x in r], [x.attempts for x in r],
+                         {k: d.uncertain for k, d in decodings.items()}, self.table)
 
 
-def reconstruct_line(world: TwinWorld, plate: Plate, reading: LineReading, cfg: ReadAppConfig) -> LineResult:
-    """Fuse, refine, organise cells and decode one line's retained set (poses in the nominal plate frame)."""
+def reconstruct_line(world: TwinWorld, plate: Plate, reading: LineReading, cfg: ReadAppConfig,
+                     decoder=None) -> LineResult:
+    """Fuse, refine, organise cells and decode one line's retained set (poses in the nominal plate frame).
+
+    Every line is back-translated; ``decoder`` (e.g. a :class:`reconstruct.decode.NoisyChannelDecoder`),
+    if given, decodes it too and its result is the line's ``decoded``.
+    """
     g = plate.geometry
     line = plate.lines[reading.line]
     x0, x1 = line_extent_mm(line, g)
@@ -97,6 +106,10 @@ def reconstruct_line(world: TwinWorld, plate: Plate, reading: LineReading, cfg: 
     offset: list = []
     masks = read_cells(c, dot1, g, cfg.cells, offset_out=offset)
     dot1 = (dot1[0] + float(offset[0][0]), dot1[1] + float(offset[0][1]))  # the registered grid, for figures
+    decodings = {"backtranslate": decode_cells(masks, plate.table)}
+    if decoder is not None:
+        decodings[decoder.method] = decoder.decode(masks, plate.table)
+    primary = decodings[decoder.method] if decoder is not None else decodings["backtranslate"]
     return LineResult(plate.plate_id, plate.language, reading.line, [cell.mask for cell in line.cells], masks,
-                      decode_cells(masks, plate.table), fm, ref.M_r, dot1, reading, truth_text=line.text,
-                      geometry=g)
+                      primary, fm, ref.M_r, dot1, reading, truth_text=line.text, geometry=g, decodings=decodings,
+                      table=plate.table)

@@ -21,5 +21,7 @@ def log_line(rec, lr: LineResult, index: int) -> None:
     rec.set_time("location", sequence=index * 100 + 99)
     rec.log(f"{base}/M", rr.Image((np.clip(lr.fused.M, 0, 1) * 255).astype(np.uint8)))
     rec.log(f"{base}/M_r", rr.Image(lr.M_r))
-    rec.log(f"{base}/decoded", rr.TextLog(f"{lr.decoded.braille} → {lr.decoded.text}"
-                                          + (f" ({lr.decoded.pinyin})" if lr.decoded.pinyin else "")))
+    d = lr.decoded
+    rec.log(f"{base}/decoded", rr.TextLog(f"{d.braille} → {d.text}" + (f" ({d.pinyin})" if d.pinyin else "")
+                                          + f" [{d.method}{', uncertain: ' + d.reason if d.uncertain else ''}]"
+                                          + f" · plate: {lr.truth_text}"))

@@ -10,56 +10,109 @@ import numpy as np
 
 from learn.closed_loop.reconstruction import LineResult, LineScore
 from reconstruct.cells import cell_boxes
+from reconstruct.decode import METHODS, normalise_text, text_errors
 from reconstruct.metrics import PAPER_TABLE2, cell_matches, pct
 
 
-def strategy_metrics(results: Sequence[LineScore | LineResult]) -> dict:
-    """Table II numbers of one strategy, from its lines' scores (or results)."""
+def _by_language(results: Sequence[LineScore], count) -> dict:
+    """``{"zh", "en", "all"}`` of ``100 · Σ a / Σ b`` where ``count(line) → (a, b)``."""
+    out, tot = {}, [0, 0]
+    for lang in ("zh", "en"):
+        a = b = 0
+        for lr in results:
+            if lr.language == lang:
+                x, y = count(lr)
+                a, b = a + x, b + y
+        out[lang] = pct(a, b)
+        tot = [tot[0] + a, tot[1] + b]
+    out["all"] = pct(*tot)
+    return out
+
+
+def decoding_metrics(results: Sequence[LineScore], method: str) -> dict:
+    """One decoder's line accuracy, character error rate and uncertain lines, per language and pooled.
+
+    A line is right when its decoded text equals the plate's (:func:`reconstruct.decode.normalise_text`).
+    """
+    have = [lr for lr in results if method in lr.texts]
+    if len(have) < len(results):
+        return {}
+
+    def exact(lr):
+        return (normalise_text(lr.texts[method], lr.language) == normalise_text(lr.truth_text, lr.language), 1)
+
+    return {"line_accuracy": _by_language(have, exact),
+            "cer": _by_language(have, lambda lr: text_errors(lr.texts[method], lr.truth_text, lr.language)),
+            "uncertain_lines": sum(bool(lr.uncertain.get(method)) for lr in have)}
+
+
+def strategy_metrics(results: Sequence[LineScore | LineResult], method: str = "noisy_channel") -> dict:
+    """Table II numbers of one strategy, from its lines' scores (or results).
+
+    ``line_accuracy`` is the paper's: lines whose text, decoded by ``method`` (the back-translation
+    where that decoder did not run), equals the plate's; ``cell_exact`` counts lines whose cells are
+    all right, the stricter measure this project reported before.
+    """
     results = [lr.score() if isinstance(lr, LineResult) else lr for lr in results]
     n_retained = sum(len(lr.attempts) for lr in results)
     ok = sum(sum(lr.acceptable) for lr in results)
     attempts = sum(sum(lr.attempts) for lr in results)
-    rec = {}
-    for lang in ("zh", "en"):
-        c = t = 0
-        for lr in results:
-            if lr.language == lang:
-                a, b = cell_matches(lr.read, lr.truth)
-                c, t = c + a, t + b
-        rec[lang] = (c, t)
-    all_c, all_t = rec["zh"][0] + rec["en"][0], rec["zh"][1] + rec["en"][1]
-    en_lines = [lr for lr in results if lr.language == "en"]
-    text_ok = pct(sum(1 for lr in en_lines if lr.text == lr.truth_text), len(en_lines))
+    rec = _by_language(results, lambda lr: cell_matches(lr.read, lr.truth))
+    decoders = {m: d for m in METHODS if (d := decoding_metrics(results, m))}
+    headline = method if method in decoders else "backtranslate"
+    cell_exact = _by_language(results, lambda lr: (int(lr.exact), 1))
     return {
         "attempts_per_location": round(attempts / max(n_retained, 1), 3),
         "tactile_quality": pct(ok, n_retained),
-        "reconstruction": {"zh": pct(*rec["zh"]), "en": pct(*rec["en"]), "all": pct(all_c, all_t)},
-        "line_accuracy": pct(sum(lr.exact for lr in results), len(results)),
+        "reconstruction": rec,
+        "line_accuracy": decoders[headline]["line_accuracy"]["all"] if decoders else None,
+        "decoder": headline,
+        "line_accuracy_by_language": decoders[headline]["line_accuracy"] if decoders else None,
+        "cer": decoders[headline]["cer"] if decoders else None,
+        "cell_exact": cell_exact["all"],
+        "cell_exact_by_language": cell_exact,
+        "decoders": decoders,
         "n_locations": n_retained,
         "n_lines": len(results),
         "accepted_locations": sum(sum(lr.accepted) for lr in results),
-        "english_text_accuracy": text_ok,
     }
 
 
 def table2_markdown(table: dict) -> str:
     """``table2.md``: each strategy beside the paper's row."""
-    lines = ["# Table II — online Braille reading (10 online plates, all 4 lines)", "",
+    first = next(iter(table["strategies"].values()), {})
+    lines = ["# Table II — online Braille reading", "",
+             f"Line accuracy as the paper counts it: decoded text = plate text (decoder: {first.get('decoder', '?')}; "
+             "the paper's is an LLM); cell-exact: every cell of the line right.", "",
              "| strategy | source | att./loc. | tactile quality % | reconstruction C/E/All % | line acc. % "
-             "| locations |",
-             "|---|---|---|---|---|---|---|"]
+             "C/E/All | CER % | cell-exact lines % | locations |",
+             "|---|---|---|---|---|---|---|---|---|"]
+
     def f(v):
         return "—" if v is None else f"{v:.1f}"
 
+    def trio(d):
+        return "—" if not d else f"{f(d['zh'])}/{f(d['en'])}/{f(d['all'])}"
+
     for name, m in table["strategies"].items():
-        r = m["reconstruction"]
         lines.append(f"| {name} | braille-twin | {m['attempts_per_location']:.2f} | {f(m['tactile_quality'])} | "
-                     f"{f(r['zh'])}/{f(r['en'])}/{f(r['all'])} | {f(m['line_accuracy'])} | {m['n_locations']} |")
+                     f"{trio(m['reconstruction'])} | {trio(m.get('line_accuracy_by_language'))} | "
+                     f"{f((m.get('cer') or {}).get('all'))} | {f(m.get('cell_exact'))} | {m['n_locations']} |")
         if name in PAPER_TABLE2:
             p = PAPER_TABLE2[name]
-            pr = p["reconstruction"]
             lines.append(f"| {name} | paper | {p['attempts_per_location']:.2f} | {p['tactile_quality']:.1f} | "
-                         f"{pr['zh']:.1f}/{pr['en']:.1f}/{pr['all']:.1f} | {p['line_accuracy']:.1f} | 448 |")
+                         f"{trio(p['reconstruction'])} | —/—/{p['line_accuracy']:.1f} | — | — | 448 |")
+    decoders = sorted({d for m in table["strategies"].values() for d in m.get("decoders", {})})
+    if decoders:
+        lines += ["", "Line accuracy % (C/E/All) and CER % (All) by decoder:", "",
+                  "| strategy | " + " | ".join(decoders) + " |", "|---|" + "---|" * len(decoders)]
+        for name, m in table["strategies"].items():
+            cells = []
+            for d in decoders:
+                x = m.get("decoders", {}).get(d)
+                cells.append("—" if not x else f"{trio(x['line_accuracy'])} · CER {f(x['cer']['all'])}"
+                             + (f" · {x['uncertain_lines']} uncertain" if x["uncertain_lines"] else ""))
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -22,6 +22,7 @@ import sys
 import time
 import zipfile
 import zlib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +40,9 @@ from learn.closed_loop.report import bar_chart, line_figure, strategy_metrics, t
 from learn.closed_loop.strategies import make_strategy, strategy_class
 from plates.builder import check_plate_dir, load_or_build_plate
 from plates.corpus import corpus
-from reconstruct.decode import LLMDecoder
+from reconstruct.channel import CellErrorModel, confusion_counts, fit
+from reconstruct.decode import LLMDecoder, NoisyChannelDecoder
+from reconstruct.lexicon import lexicon
 from twin.factory import make_twin
 from twin.perturbation import plate_centre_mm, sample_placement_error
 
@@ -53,15 +56,21 @@ def plate_seed_index(plate_id: str) -> int:
     return ids.index(plate_id) if plate_id in ids else len(ids) + zlib.crc32(plate_id.encode("utf-8"))
 
 
-def _check_inputs(cfg: ReadAppConfig) -> None:
-    """Every plate is there (built with this window) and has the lines asked for; before anything is read."""
-    for pid in cfg.plates:
+def _check_inputs(cfg: ReadAppConfig, plates: list[str] | None = None) -> set[str]:
+    """Every plate is there (built with this window) and has the lines asked for; before anything is read.
+
+    Returns the liblouis tables of the plates.
+    """
+    tables = set()
+    for pid in cfg.plates if plates is None else plates:
         if cfg.plate_dir is not None:
             check_plate_dir(pid, cfg.plate_dir, cfg.twin.window)
         plate, _ = load_or_build_plate(pid, cfg.plate_dir, cfg.twin.window)
         missing = [j for j in cfg.lines if not 0 <= j < len(plate.lines)]
         if missing:
             raise ValueError(f"lines={list(cfg.lines)}: plate {pid} has lines 0..{len(plate.lines) - 1}, not {missing}")
+        tables.add(plate.table)
+    return tables
 
 
 def _line_index(cfg: ReadAppConfig, plate_id: str, line: int) -> int:
@@ -70,17 +79,23 @@ def _line_index(cfg: ReadAppConfig, plate_id: str, line: int) -> int:
 
 
 def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: int | None = None,
-                worker: int = 0) -> dict[tuple[str, str, int], LineScore]:
+                worker: int = 0, cell_errors: dict | None = None) -> dict[tuple[str, str, int], LineScore]:
     """Read ``plate_ids`` with every strategy, in lockstep; writes their retained sets, figures, recordings.
 
     The recordings go to ``<out>/.parts/read_<strategy>.w<worker>.rrd`` (:func:`run_reading` merges
     them). Returns each line's Table II record keyed by ``(strategy, plate, line)``. ``threads`` caps
-    torch's threads (one per worker process when several share the cores).
+    torch's threads (one per worker process when several share the cores). ``cell_errors`` (a
+    :class:`reconstruct.channel.CellErrorModel` as JSON), if given, decodes every line with the
+    noisy-channel decoder besides the back-translation.
     """
     if threads is not None:
         import torch
 
         torch.set_num_threads(threads)
+    decoder = None
+    if cell_errors is not None:
+        decoder = NoisyChannelDecoder(CellErrorModel.from_json(cell_errors), cfg.decode.noisy_channel,
+                                      cfg.decode.lexicon)
     policy = None
     if any(strategy_class(s).needs_policy for s in cfg.strategies):
         policy = Policy(checkpoint.load(cfg.policy), batch_size=cfg.read.batch_size)
@@ -102,7 +117,7 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
 
     def done(job: LineJob) -> None:
         name, pid = job.strategy.name, job.plate.plate_id
-        lr = reconstruct_line(job.world, job.plate, job.reading, cfg)
+        lr = reconstruct_line(job.world, job.plate, job.reading, cfg, decoder)
         scores[name, pid, job.line] = lr.score()
         save_retained(out / "retained" / name / f"{pid}_l{job.line}.npz", job.reading)
         if name in recs:
@@ -168,44 +183,116 @@ def read_fingerprint(cfg: ReadAppConfig) -> dict:
         extra["policy_sha256"] = sha256(Path(cfg.policy))
     if cfg.plate_dir is not None:
         extra["plates_sha256"] = sha256(Path(cfg.plate_dir) / "plates.json")
-    return fingerprint(cfg, exclude=("policy", "plate_dir", "figures", "record", "jobs", "llm"), extra=extra)
+    if cfg.decode.error_model is not None:
+        extra["cell_errors_sha256"] = sha256(Path(cfg.decode.error_model))
+    return fingerprint(cfg, exclude=("policy", "plate_dir", "figures", "record", "jobs", "llm", "decode.error_model",
+                                     "decode.lexicon.cache_dir"), extra=extra)
+
+
+def _read_all(cfg: ReadAppConfig, out: Path, cell_errors: dict | None = None) -> dict:
+    """:func:`read_plates` over ``cfg.plates``, shared out over ``cfg.jobs`` worker processes."""
+    n = max(1, min(cfg.jobs, len(cfg.plates)))
+    shares = [list(cfg.plates[k::n]) for k in range(n)]
+    if n == 1:
+        parts = [read_plates(cfg, shares[0], out, cell_errors=cell_errors)]
+    else:
+        from joblib import Parallel, delayed
+
+        threads = max(1, (os.cpu_count() or n) // n)
+        parts = Parallel(n_jobs=n, backend="loky")(delayed(read_plates)(cfg, share, out, threads, k, cell_errors)
+                                                   for k, share in enumerate(shares))
+    return {key: sc for part in parts for key, sc in part.items()}
+
+
+def _fit_config(cfg: ReadAppConfig) -> ReadAppConfig:
+    """The reading of the validation plates: no figures or recordings.
+
+    Their plates come from ``plate_dir`` where it holds them all, else (corpus plates) from the corpus.
+    """
+    fit_plates = list(cfg.decode.fit_plates)
+    plate_dir = cfg.plate_dir
+    if plate_dir is not None and not all((Path(plate_dir) / pid).is_dir() for pid in fit_plates):
+        if all(pid in corpus() for pid in fit_plates):
+            plate_dir = None
+    return replace(cfg, plates=fit_plates, plate_dir=plate_dir, record=False, figures=False)
+
+
+def learn_cell_errors(cfg: ReadAppConfig, out: Path) -> CellErrorModel:
+    """The reader's cell error model, learnt by reading ``decode.fit_plates`` with every strategy.
+
+    Their retained sets go to ``<out>/validation/``; ``<out>/cell_errors.json`` gets the model (rates
+    and counts, pooled over the strategies) and each strategy's counts. These are validation plates:
+    Table II never includes them.
+    """
+    found = _read_all(_fit_config(cfg), out / "validation")
+    pairs = {s: [(sc.truth, sc.read) for (name, _pid, _j), sc in sorted(found.items()) if name == s]
+             for s in cfg.strategies}
+    model = fit([p for s in cfg.strategies for p in pairs[s]],
+                source=f"braille-read: {'+'.join(cfg.decode.fit_plates)} × {'+'.join(cfg.strategies)}")
+    record = {"model": model.to_json(), "fit_plates": list(cfg.decode.fit_plates), "strategies": list(cfg.strategies),
+              "per_strategy": {s: confusion_counts(pairs[s]) for s in cfg.strategies},
+              "cells": sum(len(tr) for tr, _ in pairs[cfg.strategies[0]])}
+    atomic_write_bytes(out / "cell_errors.json", (json.dumps(record, indent=1) + "\n").encode())
+    log.info("cell error model from %d validation lines: miss %s, add %s, shift %.4f", len(found),
+             [round(x, 4) for x in model.miss], [round(x, 4) for x in model.add], model.shift)
+    return model
 
 
 def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
-    """Every strategy over every plate and line; writes table2.json/md, figures, retained sets, rrd."""
-    _check_inputs(cfg)
+    """Every strategy over every plate and line; writes table2.json/md, figures, retained sets, rrd.
+
+    With the noisy-channel decoder (``decode.method`` other than ``backtranslate``) and no
+    ``decode.error_model`` file, the validation plates ``decode.fit_plates`` are read first and the
+    cell error model is learnt from them (:func:`learn_cell_errors`).
+    """
+    tables = _check_inputs(cfg)
+    noisy = cfg.decode.method != "backtranslate"
+    learn = noisy and cfg.decode.error_model is None
+    if learn:
+        overlap = sorted(set(cfg.decode.fit_plates) & set(cfg.plates))
+        if overlap:
+            raise ValueError(f"decode.fit_plates={list(cfg.decode.fit_plates)}: {overlap} are also read for Table II; "
+                             "the cell error model must be learnt on other (validation) plates")
+        tables |= _check_inputs(_fit_config(cfg))
+    model = CellErrorModel.load(Path(cfg.decode.error_model)) if noisy and not learn else None
     if any(strategy_class(s).needs_policy for s in cfg.strategies):
         checkpoint.load(cfg.policy)  # a missing or bad checkpoint fails here, before any worker starts
     llm = LLMDecoder(cfg.llm) if cfg.llm.base_url else None
     claim(out, "read", read_fingerprint(cfg), cfg.overwrite)  # a reading is redone whole, never mixed with another
     shutil.rmtree(out / PARTS, ignore_errors=True)  # a killed run's parts
     t0 = time.perf_counter()
-    n = max(1, min(cfg.jobs, len(cfg.plates)))
-    shares = [list(cfg.plates[k::n]) for k in range(n)]
-    if n == 1:
-        parts = [read_plates(cfg, shares[0], out)]
-    else:
-        from joblib import Parallel, delayed
-
-        threads = max(1, (os.cpu_count() or n) // n)
-        parts = Parallel(n_jobs=n, backend="loky")(delayed(read_plates)(cfg, share, out, threads, k)
-                                                   for k, share in enumerate(shares))
-    found = {key: sc for part in parts for key, sc in part.items()}
-    seconds = round(time.perf_counter() - t0, 2)
-    table = {"strategies": {}, "plates": list(cfg.plates), "seed": cfg.seed}
+    if noisy:
+        for table in sorted(tables):  # built (once per machine) here, so that the workers only read the cache
+            lexicon(table, cfg.decode.lexicon)
+    t_fit = time.perf_counter()
+    if learn:
+        model = learn_cell_errors(cfg, out)
+    t1 = time.perf_counter()
+    found = _read_all(cfg, out, model.to_json() if model is not None else None)
+    seconds = round(time.perf_counter() - t1, 2)
+    table = {"strategies": {}, "plates": list(cfg.plates), "seed": cfg.seed,
+             "cell_errors": model.to_json() if model is not None else None}
     for strategy in cfg.strategies:
         scores = [found[strategy, pid, j] for pid in cfg.plates for j in cfg.lines]
         if llm is not None:
             for sc in scores:
-                sc.llm_text = llm.decode(sc.read, sc.language)
-        m = strategy_metrics(scores)
+                d = llm.decode_line(sc.read, sc.table)
+                sc.texts["llm"], sc.uncertain["llm"] = d.text, d.uncertain
+        m = strategy_metrics(scores, cfg.decode.method)
         table["strategies"][strategy] = m
-        log.info("%s: %s", strategy, m)
+        table.setdefault("lines", {})[strategy] = [
+            {"plate": sc.plate_id, "line": sc.line, "truth": sc.truth_text, **sc.texts,
+             "cells_wrong": sum(1 for k in range(max(len(sc.read), len(sc.truth)))
+                                if k >= len(sc.read) or k >= len(sc.truth) or sc.read[k] != sc.truth[k]),
+             "uncertain": sorted(k for k, v in sc.uncertain.items() if v)} for sc in scores]
+        log.info("%s: %s", strategy, {k: m[k] for k in ("attempts_per_location", "tactile_quality", "reconstruction",
+                                                         "line_accuracy", "cell_exact")})
     if cfg.record:
         _merge_recordings(out, list(cfg.strategies))
     shutil.rmtree(out / PARTS, ignore_errors=True)
-    table["seconds"] = {"reading": seconds, "total": round(time.perf_counter() - t0, 2), "jobs": n}
-    (out / "table2.json").write_text(json.dumps(table, indent=1))
+    table["seconds"] = {"reading": seconds, "lexicons": round(t_fit - t0, 2), "validation": round(t1 - t_fit, 2),
+                        "total": round(time.perf_counter() - t0, 2), "jobs": max(1, min(cfg.jobs, len(cfg.plates)))}
+    (out / "table2.json").write_text(json.dumps(table, indent=1, ensure_ascii=False))
     (out / "table2.md").write_text(table2_markdown(table))
     if cfg.figures:
         bar_chart(table, out / "table2.png")

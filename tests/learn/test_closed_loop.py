@@ -34,7 +34,7 @@ def test_oracle_reads_a_misplaced_line_and_single_press_does_worse(en01):
     m_o, m_s = strategy_metrics([oracle]), strategy_metrics([single])
     assert m_o["tactile_quality"] == 100.0 and m_o["line_accuracy"] == 100.0
     assert m_s["attempts_per_location"] == 1.0 and m_s["tactile_quality"] < m_o["tactile_quality"]
-    assert m_o["english_text_accuracy"] == 100.0
+    assert m_o["decoders"]["backtranslate"]["line_accuracy"]["en"] == 100.0 and m_o["cell_exact"] == 100.0
 
 
 class _FakePolicy:
@@ -152,12 +152,17 @@ def test_quick_pipeline_end_to_end(tmp_path):
     assert table2["strategies"]["single"]["attempts_per_location"] == 1.0
     assert table2["strategies"]["oracle"]["tactile_quality"] == 100.0
     report = (out / "report.md").read_text()
-    assert "Table I" in report and "Table II" in report and "## Timings" in report
+    assert "Table I" in report and "Table II" in report and "## Timings" in report and "## Decoding" in report
+    decode = json.loads((out / "decode" / "decode_eval.json").read_text())
+    assert decode["model"]["source"].startswith("braille-read: en03")  # the reading's own error model
+    assert decode["true_cells"]["decoders"]["noisy_channel"]["line_accuracy"]["en"] == 100.0
+    errors = json.loads((out / "read" / "cell_errors.json").read_text())
+    assert errors["fit_plates"] == ["en03"] and errors["model"]["counts"]["cells"] >= 20
     assert (out / "train" / "policy.pt").is_file() and (out / "collect" / "dataset" / "meta" / "info.json").is_file()
     assert "report:" in proc.stdout
     again = subprocess.run([sys.executable, "-m", "learn.pipeline", "pipeline=quick", f"out_dir={out}",
                             f"hydra.run.dir={tmp_path / 'h2'}"], capture_output=True, text=True, timeout=300)
-    assert again.returncode == 0 and again.stdout.count("already done") == 4  # finished stages are skipped
+    assert again.returncode == 0 and again.stdout.count("already done") == 5  # finished stages are skipped
     other = subprocess.run([sys.executable, "-m", "learn.pipeline", "pipeline=quick", f"out_dir={out}", "seed=1",
                             f"hydra.run.dir={tmp_path / 'h3'}"], capture_output=True, text=True, timeout=300)
     assert other.returncode != 0 and "stage 'collect'" in other.stderr and "seed: 0 → 1" in other.stderr

@@ -109,7 +109,7 @@ class NoisyChannelConfig:
 
     lm_weight: float = 1.0  # weight of ln P(text) against the cell log-likelihood
     margin: float = 14.0  # a candidate word may fall at most this far below a perfect fit of its cells
-    per_span: int = 4  # candidates kept per (start, end) span of cells
+    per_span: int = 3  # candidates kept per (start, end) span of cells (4: the same lines read, 30 % slower)
     beam: int = 6  # partial lines kept per cell position and grammar state
     rescore: int = 16  # complete lines translated whole by liblouis and scored again
     context: bool = True  # the lexicon's context model (English word bigrams, Chinese class bigrams) in the beam
@@ -279,7 +279,7 @@ class NoisyChannelDecoder:
                 toks.append((j, kind == _KIND_PUNCT, piece, ch + lm, lm, oov))
             toks.sort(key=lambda t: -t[3])
             tokens[i] = toks
-        bonus, next_ctx = self._context(lex)
+        bonus, next_ctx, bound = self._context(lex)
         # beams[j][state] = list of (score, ln P(text), chain, oov, context); chain = (piece, parent)
         beams: list[dict[int, list]] = [dict() for _ in range(n + 1)]
         best: list[dict[int, float]] = [dict() for _ in range(n + 1)]
@@ -333,8 +333,12 @@ class NoisyChannelDecoder:
                             piece = (piece[0][:1].upper() + piece[0][1:], piece[1])
                     entry = piece[1]
                     ctx_out = next_ctx(entry, is_punct)
-                    for score, lmw, chain, oov, ctx in hyps:
-                        b = bonus(ctx, entry) if entry >= 0 and not is_punct else 0.0
+                    scored = entry >= 0 and not is_punct
+                    top = bound(entry) if scored else 0.0  # no context lifts this token higher
+                    for score, lmw, chain, oov, ctx in hyps:  # best first: stop once even the bound fails
+                        if score + add + top < best[j].get(new_state, -math.inf) - margin:
+                            break
+                        b = bonus(ctx, entry) if scored else 0.0
                         v = score + add + b
                         push(j, new_state, v, (v, lmw + extra_lm + b, (piece, chain), oov or t_oov, ctx_out))
         finals.sort(key=lambda f: -f[0])
@@ -354,20 +358,20 @@ class NoisyChannelDecoder:
         return lines
 
     def _context(self, lex: Lexicon):
-        """``bonus(context, entry)``: ln P(w | h) − ln P(w) of the interpolated context model; ``next(entry)``.
+        """The context model as ``bonus(context, entry)``, ``next(entry, is_punct)`` and ``bound(entry)``.
 
-        English: the context is the previous word (none at the start, after punctuation or an
-        out-of-vocabulary span) and P(w | h) = λ P_bigram + (1 − λ) P(w); Chinese: the previous word's
-        class, P(w | h) = λ P(c | c') P(w | c) + (1 − λ) P(w).
+        ``bonus`` is ln P(w | h) − ln P(w) of the interpolated model, ``next`` the context a token leaves
+        and ``bound`` the largest bonus any context can give the entry. English: the context is the
+        previous word (none at the start, after punctuation or an out-of-vocabulary span) and
+        P(w | h) = λ P_bigram + (1 − λ) P(w); Chinese: the previous word's class,
+        P(w | h) = λ P(c | c') P(w | c) + (1 − λ) P(w).
         """
         cfg = self.cfg
         zh = lex.language == "zh"
         on = cfg.context and (lex.class_names if zh else lex.bigram_key is not None)
-        if not on:
-            return (lambda ctx, entry: 0.0), (lambda entry, is_punct: -1)
         lam = cfg.context_weight_zh if zh else cfg.context_weight_en
-        if lam <= 0.0:
-            return (lambda ctx, entry: 0.0), (lambda entry, is_punct: -1)
+        if not on or lam <= 0.0:
+            return (lambda ctx, entry: 0.0), (lambda entry, is_punct: -1), (lambda entry: 0.0)
         log_lam, log_rest = math.log(lam), math.log1p(-lam)
         w = cfg.lm_weight
         uni = lex.log_p
@@ -384,7 +388,13 @@ class NoisyChannelDecoder:
                 lc = float(start[c] if ctx < 0 else trans[ctx, c]) + float(in_class[entry])
                 return mix(log_lam + lc - float(uni[entry]))
 
-            return bonus, (lambda entry, is_punct: int(cls[entry]) if entry >= 0 else -1)
+            top_class = float(np.max(trans)) if trans is not None else 0.0
+            top_class = max(top_class, float(np.max(start)))
+
+            def bound(entry: int) -> float:
+                return mix(log_lam + top_class + float(in_class[entry]) - float(uni[entry]))
+
+            return bonus, (lambda entry, is_punct: int(cls[entry]) if entry >= 0 else -1), bound
         key = id(lex)
         if self._bigram_cache.get("key") != key:
             self._bigram_cache = {"key": key, "table": dict(zip(lex.bigram_key.tolist(), lex.bigram_log_p.tolist(),
@@ -397,7 +407,10 @@ class NoisyChannelDecoder:
             lp = table.get(ctx * n + entry)
             return w * log_rest if lp is None else mix(log_lam + lp - float(uni[entry]))
 
-        return bonus, (lambda entry, is_punct: -1 if is_punct or entry < 0 else entry)
+        def bound(entry: int) -> float:  # a bigram probability is at most 1
+            return max(0.0, mix(log_lam - float(uni[entry])))
+
+        return bonus, (lambda entry, is_punct: -1 if is_punct or entry < 0 else entry), bound
 
     def _rescore(self, obs: list[int], lines, table: str) -> list[tuple[float, str, float, bool, float]]:
         """Each line translated whole by liblouis: ``(total, text, shortfall, oov, plausible shortfall)``.

@@ -23,7 +23,7 @@ from functools import cached_property
 import numpy as np
 
 from plates.geometry import BrailleGeometry
-from plates.translate import BRAILLE_BASE, Translation, UntranslatableError, translate
+from plates.translate import BRAILLE_BASE, Translation, UntranslatableError, translate, word_spans
 
 DOT_OFFSETS = np.array([[(n - 1) // 3, (n - 1) % 3] for n in range(1, 7)], dtype=float)  # (col, row) per dot
 
@@ -186,16 +186,7 @@ def window_centres_mm(line: Line, g: BrailleGeometry, window_mm: float, step_mm:
 
 def _wrap(tr: Translation, max_cells: int, line_no: int) -> list[tuple[int, int]]:
     """Split a translation at blank cells into runs of at most ``max_cells`` cells (greedy)."""
-    masks = tr.masks
-    words, k = [], 0
-    while k < len(masks):
-        if masks[k] == 0:
-            k += 1
-            continue
-        start = k
-        while k < len(masks) and masks[k] != 0:
-            k += 1
-        words.append((start, k))
+    words = word_spans(tr.masks)
     runs: list[tuple[int, int]] = []
     for start, end in words:
         if end - start > max_cells:

@@ -84,6 +84,20 @@ class Translation:
         return "".join(chr(BRAILLE_BASE + m) for m in self.masks)
 
 
+def word_spans(masks) -> list[tuple[int, int]]:
+    """Half-open ``(start, end)`` cell ranges of the runs of non-blank cells (the words of a line)."""
+    spans, k = [], 0
+    while k < len(masks):
+        if masks[k] == 0:
+            k += 1
+            continue
+        start = k
+        while k < len(masks) and masks[k] != 0:
+            k += 1
+        spans.append((start, k))
+    return spans
+
+
 def table_language(table: str) -> str:
     """Language code ('en' or 'zh') of a table name; raises ValueError for an unknown table."""
     if table not in TABLES:

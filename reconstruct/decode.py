@@ -38,7 +38,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from plates.liblouis import load_louis
-from plates.translate import BRAILLE_BASE, TABLES
+from plates.translate import BRAILLE_BASE, TABLES, word_spans
 from reconstruct._kernels import match_words
 from reconstruct.channel import CellErrorModel
 from reconstruct.lexicon import Lexicon, LexiconConfig, lexicon
@@ -115,7 +115,7 @@ class NoisyChannelConfig:
     context: bool = True  # the lexicon's context model (English word bigrams, Chinese class bigrams) in the beam
     # λ in P(w | h) = λ P_context(w | h) + (1 − λ) P_unigram(w), selected on the offline plates only
     # (scripts/select_context_weight.py): the English word bigram helps; the Chinese class bigram did not
-    context_weight_en: float = 0.2
+    context_weight_en: float = 0.1
     context_weight_zh: float = 0.0
     pad: int = 3  # blank cells assumed after the last read cell (a last cell read blank is dropped)
     capital_first: float = 0.9  # P(a line's first word is capitalised)
@@ -235,19 +235,11 @@ class NoisyChannelDecoder:
         """Back-translations of the spans between observed blank cells, as out-of-vocabulary candidates."""
         found: dict[int, list[tuple]] = {}
         table_file = TABLES[table][1]
-        k = 0
-        while k < len(obs):
-            if obs[k] == 0:
-                k += 1
-                continue
-            j = k
-            while j < len(obs) and obs[j] != 0:
-                j += 1
+        for k, j in word_spans(obs):
             text = _backtranslate(obs[k:j], table_file)
             ch = float(sum(self.LL[o, o] for o in obs[k:j]))
             found.setdefault(k, []).append((j, _KIND_WORD, text, ch,
                                             self.cfg.oov_log_p + self.cfg.oov_cell_log_p * (j - k)))
-            k = j
         return found
 
     def _search(self, obs: list[int], lex: Lexicon, table: str) -> list[tuple]:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import threading
-from http.server import BaseHTTPRequestHandler, HTTPServer
 
 import numpy as np
 import pytest
@@ -23,6 +21,7 @@ from reconstruct.decode import (
     text_errors,
 )
 from reconstruct.lexicon import LexiconConfig, lexicon
+from tests.fixtures.llm_stub import llm_stub
 
 EN, ZH = "en-ueb-g2", "zhcn-cbs"
 TWIN_LIKE = CellErrorModel([0.01] * 6, [0.002] * 6, 0.001)  # misses dominate, as on the twin's plates
@@ -224,32 +223,10 @@ def test_text_metrics_normalise_as_documented():
         NoisyChannelConfig(beam=0)
 
 
-class _Echo(BaseHTTPRequestHandler):
-    """An OpenAI-compatible stub that answers with a fixed reading."""
-
-    reply = "Push the bar"
-
-    def do_POST(self):
-        self.rfile.read(int(self.headers["Content-Length"]))
-        data = json.dumps({"choices": [{"message": {"content": _Echo.reply}}]}).encode()
-        self.send_response(200)
-        self.send_header("Content-Type", "application/json")
-        self.send_header("Content-Length", str(len(data)))
-        self.end_headers()
-        self.wfile.write(data)
-
-    def log_message(self, *args):
-        pass
-
-
 @pytest.fixture
 def llm_endpoint():
-    server = HTTPServer(("127.0.0.1", 0), _Echo)
-    thread = threading.Thread(target=server.serve_forever, daemon=True)
-    thread.start()
-    yield f"http://127.0.0.1:{server.server_port}/v1"
-    server.shutdown()
-    server.server_close()
+    with llm_stub("Push the bar") as (url, _seen):
+        yield url
 
 
 def test_llm_decoder_lines_and_a_failing_endpoint(llm_endpoint):

@@ -1,8 +1,3 @@
-import json
-import threading
-from http.server import BaseHTTPRequestHandler, HTTPServer
-from typing import ClassVar
-
 import numpy as np
 import pytest
 
@@ -14,6 +9,7 @@ from reconstruct.fusion import FusedMap, FusionConfig, fuse
 from reconstruct.metrics import cell_matches, pct
 from reconstruct.refine import refine
 from tests.conftest import make_plate
+from tests.fixtures.llm_stub import llm_stub
 from twin.contact import ContactConfig, ideal_T_PS
 from twin.sensor import TactileSensor
 
@@ -163,38 +159,14 @@ def test_decoding_english_exactly_and_chinese_as_pinyin():
     assert pct(1, 4) == 25.0 and pct(0, 0) is None
 
 
-class _Stub(BaseHTTPRequestHandler):
-    seen: ClassVar[list] = []
-
-    def do_POST(self):
-        body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-        _Stub.seen.append((self.path, body))
-        reply = {"choices": [{"message": {"content": " hello world "}}]}
-        data = json.dumps(reply).encode()
-        self.send_response(200)
-        self.send_header("Content-Type", "application/json")
-        self.send_header("Content-Length", str(len(data)))
-        self.end_headers()
-        self.wfile.write(data)
-
-    def log_message(self, *args):
-        pass
-
-
 def test_llm_decoder_talks_to_an_openai_compatible_endpoint():
-    server = HTTPServer(("127.0.0.1", 0), _Stub)
-    thread = threading.Thread(target=server.handle_request, daemon=True)
-    thread.start()
-    try:
-        dec = LLMDecoder(LLMConfig(base_url=f"http://127.0.0.1:{server.server_port}/v1", timeout_s=5))
-        masks = list(translate("hello world", "en-ueb-g2").masks)
+    masks = list(translate("hello world", "en-ueb-g2").masks)
+    with llm_stub(" hello world ", requests=1) as (url, seen):
+        dec = LLMDecoder(LLMConfig(base_url=url, timeout_s=5))
         assert dec.decode(masks, "en") == "hello world"
-        path, body = _Stub.seen[-1]
-        assert path == "/v1/chat/completions" and body["messages"][0]["role"] == "system"
-        assert body["messages"][1]["content"] == "⠓⠑⠇⠇⠕⠀⠸⠺"
-    finally:
-        thread.join(timeout=5)
-        server.server_close()
+    path, body = seen[-1]
+    assert path == "/v1/chat/completions" and body["messages"][0]["role"] == "system"
+    assert body["messages"][1]["content"] == "⠓⠑⠇⠇⠕⠀⠸⠺"
     with pytest.raises(RuntimeError, match="LLM decoder at http://127.0.0.1:9/v1"):
         LLMDecoder(LLMConfig(base_url="http://127.0.0.1:9/v1", timeout_s=1)).decode(masks, "en")
 

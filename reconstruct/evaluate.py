@@ -33,9 +33,8 @@ from reconstruct.decode import (
     NoisyChannelDecoder,
     decode_cells,
     normalise_text,
-    text_errors,
 )
-from reconstruct.metrics import pct
+from reconstruct.metrics import text_scores
 
 log = logging.getLogger(__name__)
 
@@ -123,23 +122,8 @@ def _parallel(items, method, model, dcfg, llm_cfg, jobs: int) -> list[tuple[str,
 
 
 def score_lines(lines: list[Line], texts: list[tuple[str, bool]]) -> dict:
-    """Line accuracy, CER and uncertain lines per language and pooled."""
-    out = {"line_accuracy": {}, "cer": {}, "lines": {}, "uncertain_lines": 0}
-    pooled = [0, 0, 0, 0]
-    for lang in ("zh", "en"):
-        n = right = edits = chars = 0
-        for ln, (text, _u) in zip(lines, texts, strict=True):
-            if ln.language != lang:
-                continue
-            n += 1
-            right += normalise_text(text, lang) == normalise_text(ln.text, lang)
-            e, c = text_errors(text, ln.text, lang)
-            edits, chars = edits + e, chars + c
-        out["line_accuracy"][lang], out["cer"][lang], out["lines"][lang] = pct(right, n), pct(edits, chars), n
-        pooled = [pooled[0] + right, pooled[1] + n, pooled[2] + edits, pooled[3] + chars]
-    out["line_accuracy"]["all"], out["cer"]["all"] = pct(pooled[0], pooled[1]), pct(pooled[2], pooled[3])
-    out["uncertain_lines"] = sum(bool(u) for _t, u in texts)
-    return out
+    """Line accuracy, CER and uncertain lines per language and pooled (:func:`reconstruct.metrics.text_scores`)."""
+    return text_scores((ln.language, t, ln.text, u) for ln, (t, u) in zip(lines, texts, strict=True))
 
 
 def evaluate(cfg: EvalConfig, model: CellErrorModel, dcfg: DecodeConfig, llm_cfg: LLMConfig | None = None,

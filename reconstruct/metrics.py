@@ -33,3 +33,33 @@ def cell_matches(read: list[int], truth: list[int]) -> tuple[int, int]:
 def pct(a: float, b: float) -> float | None:
     """Percentage; ``None`` when there is nothing to count."""
     return round(100.0 * a / b, 2) if b else None
+
+
+def text_scores(rows) -> dict:
+    """Decoded text against the plate's, per language and pooled.
+
+    ``rows``: ``(language, decoded, truth, uncertain)`` per line. Returns ``line_accuracy`` (% of lines
+    whose normalised texts are equal, :func:`reconstruct.decode.normalise_text`), ``cer`` (% character
+    error rate: Levenshtein edits over the truth's characters), ``lines`` (per language) and
+    ``uncertain_lines``; each of the first three as ``{"zh", "en", "all"}``.
+    """
+    from reconstruct.decode import normalise_text, text_errors
+
+    rows = list(rows)
+    out: dict = {"line_accuracy": {}, "cer": {}, "lines": {}}
+    pooled = [0, 0, 0, 0]
+    for lang in ("zh", "en"):
+        n = right = edits = chars = 0
+        for language, decoded, truth, _u in rows:
+            if language != lang:
+                continue
+            n += 1
+            right += normalise_text(decoded, lang) == normalise_text(truth, lang)
+            e, c = text_errors(decoded, truth, lang)
+            edits, chars = edits + e, chars + c
+        out["line_accuracy"][lang], out["cer"][lang], out["lines"][lang] = pct(right, n), pct(edits, chars), n
+        pooled = [pooled[0] + right, pooled[1] + n, pooled[2] + edits, pooled[3] + chars]
+    out["line_accuracy"]["all"], out["cer"]["all"] = pct(pooled[0], pooled[1]), pct(pooled[2], pooled[3])
+    out["lines"]["all"] = pooled[1]
+    out["uncertain_lines"] = sum(bool(r[3]) for r in rows)
+    return out

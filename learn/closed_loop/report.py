@@ -10,8 +10,8 @@ import numpy as np
 
 from learn.closed_loop.reconstruction import LineResult, LineScore
 from reconstruct.cells import cell_boxes
-from reconstruct.decode import METHODS, normalise_text, text_errors
-from reconstruct.metrics import PAPER_TABLE2, cell_matches, pct
+from reconstruct.decode import METHODS
+from reconstruct.metrics import PAPER_TABLE2, cell_matches, pct, text_scores
 
 
 def _by_language(results: Sequence[LineScore], count) -> dict:
@@ -34,16 +34,9 @@ def decoding_metrics(results: Sequence[LineScore], method: str) -> dict:
 
     A line is right when its decoded text equals the plate's (:func:`reconstruct.decode.normalise_text`).
     """
-    have = [lr for lr in results if method in lr.texts]
-    if len(have) < len(results):
+    if any(method not in lr.texts for lr in results):
         return {}
-
-    def exact(lr):
-        return (normalise_text(lr.texts[method], lr.language) == normalise_text(lr.truth_text, lr.language), 1)
-
-    return {"line_accuracy": _by_language(have, exact),
-            "cer": _by_language(have, lambda lr: text_errors(lr.texts[method], lr.truth_text, lr.language)),
-            "uncertain_lines": sum(bool(lr.uncertain.get(method)) for lr in have)}
+    return text_scores((lr.language, lr.texts[method], lr.truth_text, lr.uncertain.get(method)) for lr in results)
 
 
 def strategy_metrics(results: Sequence[LineScore | LineResult], method: str = "noisy_channel") -> dict:

@@ -148,7 +148,7 @@ class NoisyChannelConfig:
 
 # grammar states of the beam
 _START, _SPACE, _CAP, _WORD, _PUNCT = range(5)
-_KIND_WORD, _KIND_PUNCT, _KIND_SPACE, _KIND_CAP = range(4)
+_KIND_WORD, _KIND_PUNCT = range(2)
 
 
 class NoisyChannelDecoder:
@@ -419,7 +419,7 @@ class NoisyChannelDecoder:
             cells = [ord(c) - BRAILLE_BASE for c in res]
             if any(not 0 <= c <= 0x3F for c in cells):
                 continue
-            n = max(len(cells), len(obs)) + 0
+            n = max(len(cells), len(obs))
             t = np.asarray(cells + [0] * (n - len(cells)))
             o = np.asarray(obs + [0] * (n - len(obs)))
             ch = float(self.LL[t, o].sum())

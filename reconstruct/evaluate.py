@@ -16,7 +16,6 @@ Lines are decoded in ``jobs`` worker processes (joblib); the result does not dep
 from __future__ import annotations
 
 import logging
-import math
 import os
 from dataclasses import dataclass, field
 
@@ -85,14 +84,14 @@ class EvalConfig:
     def __post_init__(self) -> None:
         bad = [a for a in self.accuracies if not (isinstance(a, int | float) and 0.0 < a <= 1.0)]
         if bad or not self.accuracies:
-            raise ValueError(f"decode_eval.accuracies={list(self.accuracies)}: need cell accuracies in (0, 1]")
+            raise ValueError(f"eval.accuracies={list(self.accuracies)}: need cell accuracies in (0, 1]")
         if not 1 <= self.samples <= 1000:
-            raise ValueError(f"decode_eval.samples={self.samples}: allowed 1..1000")
+            raise ValueError(f"eval.samples={self.samples}: allowed 1..1000")
         unknown = [d for d in self.decoders if d not in METHODS]
         if unknown or not self.decoders:
-            raise ValueError(f"decode_eval.decoders={list(self.decoders)}: allowed {list(METHODS)}")
+            raise ValueError(f"eval.decoders={list(self.decoders)}: allowed {list(METHODS)}")
         if not 1 <= self.jobs <= 64:
-            raise ValueError(f"decode_eval.jobs={self.jobs}: need 1..64 worker processes")
+            raise ValueError(f"eval.jobs={self.jobs}: need 1..64 worker processes")
 
 
 def _decode_all(items: list[tuple[list[int], str]], method: str, model: CellErrorModel | None, dcfg: DecodeConfig,
@@ -132,7 +131,7 @@ def evaluate(cfg: EvalConfig, model: CellErrorModel, dcfg: DecodeConfig, llm_cfg
     decoders = list(cfg.decoders) + (["llm"] if llm_cfg is not None and llm_cfg.base_url and "llm" not in
                                      cfg.decoders else [])
     if "llm" in decoders and (llm_cfg is None or not llm_cfg.base_url):
-        raise ValueError("decode_eval.decoders has llm: set llm.base_url to an OpenAI-compatible endpoint")
+        raise ValueError("eval.decoders has llm: set llm.base_url to an OpenAI-compatible endpoint")
     jobs = max(1, min(cfg.jobs, os.cpu_count() or 1))
     result = {"model": model.to_json(), "decoders": decoders, "seed": seed, "samples": cfg.samples}
     truth_lines = corpus_lines(cfg.true_cell_plates)
@@ -222,11 +221,3 @@ def curve_figure(result: dict, path) -> None:
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
-
-def at(result: dict, accuracy: float, method: str) -> dict | None:
-    """The curve point nearest ``accuracy`` (0..1) for ``method``."""
-    pts = result["curve"]["points"]
-    if not pts:
-        return None
-    p = min(pts, key=lambda q: math.fabs(q["target_cell_accuracy"] - accuracy))
-    return p["decoders"].get(method)

@@ -4,14 +4,32 @@ A force–indentation file (the format of ``twin/assets/xense_gel_force.json``) 
 pressed into a real gel: per indenter ``depth_mm`` (commanded travel after first contact),
 ``fz_mean_N`` and ``fz_std_N``, and a shape. Each indenter is simulated through the twin's own
 sensor (:class:`twin.sensor.TactileSensor`: the same penetration, contact grid and gel solver as
-every tactile frame), pressed straight into the gel at the window centre; the force of the gel
+every tactile frame), pressed into the gel at the window centre (straight, or at the rig's tilt); the force of the gel
 model is linear in E and in E·ζ at a given indentation (displacement control: the contact area
 does not depend on E), so two renders per depth give F(d) = E·(F₁(d) + ζ·F₂(d)) for any E, ζ.
 
-The rig is part of a real press: the data's depth is commanded stage travel, so the stage's and
-mount's compliance is folded into it. A series rig stiffness k (N/mm) maps it to the gel's
-indentation, d_cmd = d + F(d)/k, and may be fitted with the gel; it is reported, never given to
-the sensor.
+The rig is part of a real press: the data's depth is commanded stage travel after the rig's own
+first-contact event, so three properties of the rig are folded into it, each fitted with the gel,
+reported, and never given to the sensor (:class:`Rig`):
+
+* **series stiffness** k (N/mm) of the stage, the force sensor and the mounts: the gel's
+  indentation d and the travel differ by F(d)/k;
+* **misalignment** θ (degrees, about an in-plane axis at ``tilt_azimuth_deg``): a punch face is
+  never exactly parallel to the gel, so a press starts on one edge and the whole face engages only
+  after a travel of θ times the face's extent — longer for a larger punch, which steepens its
+  early curve (its power-law exponent) more;
+* **first contact** — the rig stops its approach when the force reaches ``first_contact_n`` (the
+  shipped presses: 0.025 N) and starts counting travel ``contact_offset_mm`` later (the approach's
+  overshoot before it stops: speed × the detection loop's latency).
+
+So commanded travel c and the gel's indentation d are related by
+c = d + F(d)/k − c₀ − offset, with c₀ the travel at which F = ``first_contact_n``. The misalignment
+is simulated (the indenter is pressed tilted through the sensor); the fit runs over a grid of tilts
+and interpolates between them, then re-renders at the fitted tilt for the report.
+
+The fit is weighted least squares: each press's residual over its measured standard deviation
+(``weights=std``, the χ² of the data), or over its force (``relative``); ``auto`` takes ``std``
+when every press has one.
 
 Shapes: ``circle`` (``radius_mm``), ``square`` (``side_mm``), ``rectangle`` (``width_mm``,
 ``height_mm``), ``sphere`` (``radius_mm``: a ball's cap) or ``heightmap`` (``file``: an ``.npz``
@@ -35,13 +53,55 @@ from plates.heightmap import HeightMap
 from plates.window import SensingWindow
 from twin.sensor import SensorConfig, TactileSensor
 
-FITTABLE = ("gel_modulus_mpa", "gel_stiffening", "rig_stiffness_n_per_mm", "gel_thickness_mm", "gel_poisson")
+FITTABLE = ("gel_modulus_mpa", "gel_stiffening", "rig_stiffness_n_per_mm", "rig_tilt_deg", "rig_contact_offset_mm",
+            "gel_thickness_mm", "gel_poisson")
 BOUNDS = {"gel_modulus_mpa": (0.01, 50.0), "gel_stiffening": (0.0, 500.0), "rig_stiffness_n_per_mm": (1.0, 1e5),
+          "rig_tilt_deg": (0.0, 3.0), "rig_contact_offset_mm": (0.0, 0.2),
           "gel_thickness_mm": (0.5, 10.0), "gel_poisson": (0.0, 0.49)}
+TILT_GRID_DEG = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0)  # where the tilted presses are rendered
+WEIGHTS = ("auto", "std", "relative")
 
 
 class CalibrationError(ValueError):
     """A force file, an indenter or a fit request that cannot be used (the message names it)."""
+
+
+@dataclass(frozen=True)
+class Rig:
+    """The press rig's part of a real force–indentation curve (see the module docstring).
+
+    Attributes:
+        stiffness_n_per_mm: series stiffness of stage, force sensor and mounts (None: rigid).
+        tilt_deg: misalignment of the indenter's face against the gel (degrees).
+        tilt_azimuth_deg: direction of the tilt's axis in the gel plane (degrees from the sensor's x).
+        contact_offset_mm: travel between the first-contact event and the first counted step (mm).
+        first_contact_n: the force at which the rig declares first contact (N; 0: the geometric contact).
+    """
+
+    stiffness_n_per_mm: float | None = None
+    tilt_deg: float = 0.0
+    tilt_azimuth_deg: float = 0.0
+    contact_offset_mm: float = 0.0
+    first_contact_n: float = 0.0
+
+    def __post_init__(self) -> None:
+        k = self.stiffness_n_per_mm
+        if k is not None and not (math.isfinite(k) and k > 0):
+            raise CalibrationError(f"rig_stiffness_n_per_mm={k}: must be > 0 (N/mm) or null (a rigid rig)")
+        checks = {"rig_tilt_deg": (self.tilt_deg, BOUNDS["rig_tilt_deg"]),
+                  "rig_contact_offset_mm": (self.contact_offset_mm, BOUNDS["rig_contact_offset_mm"]),
+                  "first_contact_n": (self.first_contact_n, (0.0, 5.0)),
+                  "rig_tilt_azimuth_deg": (self.tilt_azimuth_deg, (-360.0, 360.0))}
+        for name, (v, (lo, hi)) in checks.items():
+            if not (math.isfinite(v) and lo <= v <= hi):
+                raise CalibrationError(f"{name}={v}: allowed {lo} to {hi}")
+
+    def as_dict(self) -> dict:
+        """The rig as the report's ``rig_*`` fields (rounded)."""
+        k = self.stiffness_n_per_mm
+        return {"rig_stiffness_n_per_mm": None if k is None else round(k, 4),
+                "rig_tilt_deg": round(self.tilt_deg, 4), "rig_tilt_azimuth_deg": round(self.tilt_azimuth_deg, 4),
+                "rig_contact_offset_mm": round(self.contact_offset_mm, 5), "first_contact_n": self.first_contact_n}
 
 
 @dataclass(frozen=True)
@@ -139,44 +199,105 @@ def indenter_heightmap(shape: dict, window: SensingWindow, resolution_mm: float 
     return HeightMap(elev, resolution_mm, (float(xs[0]), float(ys[0]))), top
 
 
-def simulated_force(sensor: TactileSensor, hm: HeightMap, top_mm: float, depth_mm: float) -> float:
-    """Force (N) of the sensor pressed ``depth_mm`` past first contact with the indenter's top, straight on."""
+def press_pose(hm: HeightMap, depth_mm: float, tilt_deg: float = 0.0, azimuth_deg: float = 0.0) -> np.ndarray:
+    """``T_PS`` of the gel pressed ``depth_mm`` past its first (geometric) contact with the indenter.
+
+    The gel plane is tilted by ``tilt_deg`` about the in-plane axis at ``azimuth_deg``; the depth
+    is measured along its normal from the indenter's point that touches first.
+    """
+    th, ph = math.radians(tilt_deg), math.radians(azimuth_deg)
+    axis = np.array([math.cos(ph), math.sin(ph), 0.0])
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    R = np.eye(3) + math.sin(th) * K + (1.0 - math.cos(th)) * K @ K
+    n = R[:, 2]
+    ys, xs = np.nonzero(hm.elevation_mm > 0)
+    x = hm.origin_mm[0] + xs * hm.resolution_mm
+    y = hm.origin_mm[1] + ys * hm.resolution_mm
+    p_n = x * n[0] + y * n[1] - hm.elevation_mm[ys, xs] * n[2]  # p·n of the indenter's points (z_P = −elevation)
     T = np.eye(4)
-    T[2, 3] = depth_mm - top_mm  # the gel plane depth_mm beyond the top (z_P = −elevation)
-    return sensor.render(hm, T, np.random.default_rng(0)).force_n
+    T[:3, :3] = R
+    T[2, 3] = (depth_mm + float(p_n.min())) / n[2]  # the interference (o − p)·n peaks at depth_mm
+    return T
+
+
+def simulated_force(sensor: TactileSensor, hm: HeightMap, depth_mm: float, tilt_deg: float = 0.0,
+                    azimuth_deg: float = 0.0) -> float:
+    """Force (N) of the sensor pressed ``depth_mm`` past first contact with the indenter (see :func:`press_pose`)."""
+    return sensor.render(hm, press_pose(hm, depth_mm, tilt_deg, azimuth_deg), np.random.default_rng(0)).force_n
+
+
+def depth_grid(d_max_mm: float) -> np.ndarray:
+    """Gel indentations the curves are rendered at: 2.5 µm steps to 0.1 mm (a tilted face engages there), then 20 µm."""
+    fine = np.arange(0.0, 0.1, 0.0025)
+    return np.concatenate([fine, np.arange(0.1, d_max_mm + 0.02 + 1e-9, 0.02)])
 
 
 @dataclass
 class ForceCurves:
-    """F₁(d) and F₂(d) of each indenter on a grid of gel indentations, at E = 1 MPa (N)."""
+    """F₁(d) and F₂(d) of each indenter on a grid of gel indentations, at E = 1 MPa (N), at one tilt."""
 
     depths: np.ndarray
+    tilt_deg: float = 0.0
     f1: dict[str, np.ndarray] = field(default_factory=dict)
     f2: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def force_curves(indenters: list[Indenter], sensor_cfg: SensorConfig, window: SensingWindow,
-                 base: Path | None = None, step_mm: float = 0.025) -> ForceCurves:
-    """The two force terms per indenter (linear part and finite-strain part at unit E and ζ)."""
-    d_max = max(float(i.depth_mm.max()) for i in indenters) + step_mm
-    depths = np.arange(0.0, d_max + 1e-9, step_mm)
+                 base: Path | None = None, tilt_deg: float = 0.0, azimuth_deg: float = 0.0,
+                 d_max_mm: float | None = None) -> ForceCurves:
+    """The two force terms per indenter (linear part and finite-strain part at unit E and ζ).
+
+    ``d_max_mm``: how deep the curves reach (default: the deepest press plus the travel a rig's
+    offset may add).
+    """
+    if d_max_mm is None:
+        d_max_mm = max(float(i.depth_mm.max()) for i in indenters) + BOUNDS["rig_contact_offset_mm"][1]
+    depths = depth_grid(d_max_mm)
     lin = TactileSensor(replace(sensor_cfg, gel_modulus_mpa=1.0, gel_stiffening=0.0), window)
     both = TactileSensor(replace(sensor_cfg, gel_modulus_mpa=1.0, gel_stiffening=1.0), window)
-    out = ForceCurves(depths)
+    out = ForceCurves(depths, tilt_deg)
     for ind in indenters:
-        hm, top = indenter_heightmap(ind.shape, window, base=base)
-        f1 = np.array([simulated_force(lin, hm, top, d) if d > 0 else 0.0 for d in depths])
-        f12 = np.array([simulated_force(both, hm, top, d) if d > 0 else 0.0 for d in depths])
+        hm, _top = indenter_heightmap(ind.shape, window, base=base)
+        f1 = np.array([simulated_force(lin, hm, d, tilt_deg, azimuth_deg) if d > 0 else 0.0 for d in depths])
+        f12 = np.array([simulated_force(both, hm, d, tilt_deg, azimuth_deg) if d > 0 else 0.0 for d in depths])
         out.f1[ind.name], out.f2[ind.name] = f1, f12 - f1
     return out
 
 
+def interpolate_curves(grid: list[ForceCurves], tilt_deg: float) -> ForceCurves:
+    """Curves at ``tilt_deg``, linear between the two rendered tilts around it (same depths)."""
+    tilts = np.array([c.tilt_deg for c in grid])
+    j = int(np.clip(np.searchsorted(tilts, tilt_deg), 1, len(grid) - 1))
+    a = float(np.clip((tilt_deg - tilts[j - 1]) / (tilts[j] - tilts[j - 1]), 0.0, 1.0))
+    lo, hi = grid[j - 1], grid[j]
+    out = ForceCurves(lo.depths, tilt_deg)
+    for name in lo.f1:
+        out.f1[name] = (1 - a) * lo.f1[name] + a * hi.f1[name]
+        out.f2[name] = (1 - a) * lo.f2[name] + a * hi.f2[name]
+    return out
+
+
 def predict(curves: ForceCurves, name: str, commanded_mm: np.ndarray, E: float, zeta: float,
-            rig_k: float | None) -> np.ndarray:
-    """Force (N) at commanded depths: the gel's F(d) = E·(F₁ + ζF₂), d from d_cmd = d + F(d)/k."""
+            rig: Rig | None = None) -> np.ndarray:
+    """Force (N) at commanded travel after the rig's first contact (see the module docstring)."""
+    rig = rig or Rig()
     F = E * (curves.f1[name] + zeta * curves.f2[name])
-    cmd = curves.depths + (F / rig_k if rig_k else 0.0)
-    return np.interp(commanded_mm, cmd, F)
+    k = rig.stiffness_n_per_mm
+    cmd = curves.depths + (F / k if k else 0.0)  # travel from the geometric contact
+    c0 = 0.0
+    if rig.first_contact_n > 0:
+        j = int(np.searchsorted(F, rig.first_contact_n))  # F is non-decreasing in the travel
+        if j >= len(F):
+            raise CalibrationError(f"indenter {name!r}: the simulated force never reaches first_contact_n="
+                                   f"{rig.first_contact_n} N within {curves.depths[-1]:.2f} mm")
+        if j > 0:
+            a = (rig.first_contact_n - F[j - 1]) / (F[j] - F[j - 1])
+            c0 = float(cmd[j - 1] + a * (cmd[j] - cmd[j - 1]))
+    q = np.asarray(commanded_mm, float) + c0 + rig.contact_offset_mm
+    if q.max() > cmd[-1]:
+        raise CalibrationError(f"indenter {name!r}: commanded {q.max():.3f} mm is beyond the simulated curves "
+                               f"({cmd[-1]:.3f} mm)")
+    return np.interp(q, cmd, F)
 
 
 def power_law_exponent(depth: np.ndarray, force: np.ndarray) -> float:
@@ -201,55 +322,102 @@ def pooled_fit(indenters: list[Indenter], forces: dict[str, np.ndarray], window:
             "depth_exponent": round(float(coef[2]), 4)}
 
 
+def _weights(indenters: list[Indenter], weights: str) -> tuple[str, dict[str, np.ndarray]]:
+    """The residuals' scale per press: its measured std (``std``) or its force (``relative``)."""
+    if weights not in WEIGHTS:
+        raise CalibrationError(f"weights={weights!r}: allowed {list(WEIGHTS)}")
+    has_std = all(np.all(i.std_n > 0) for i in indenters)
+    if weights == "std" and not has_std:
+        bad = next(i.name for i in indenters if not np.all(i.std_n > 0))
+        raise CalibrationError(f"weights='std': indenter {bad!r} has presses without fz_std_N > 0; "
+                               "use weights=relative (or auto)")
+    use_std = weights == "std" or (weights == "auto" and has_std)
+    return ("std" if use_std else "relative"), {i.name: (i.std_n if use_std else i.force_n) for i in indenters}
+
+
 def fit(indenters: list[Indenter], sensor_cfg: SensorConfig, window: SensingWindow, params: list[str],
-        rig_k: float | None, base: Path | None = None) -> dict:
-    """Least squares on relative force errors over every press; returns the fitted values and the report.
+        rig: Rig | None = None, base: Path | None = None, weights: str = "auto",
+        tilt_grid_deg: tuple[float, ...] = TILT_GRID_DEG) -> dict:
+    """Weighted least squares over every press; returns the fitted values and the report.
+
+    The parameters not in ``params`` stay at ``sensor_cfg``'s and ``rig``'s values. A fitted tilt
+    is searched over the curves rendered at ``tilt_grid_deg`` (interpolated between them, started
+    from three tilts), then the curves are rendered at the tilt found and the other parameters
+    refined on them, so the report is the model's own.
 
     Raises:
-        CalibrationError: for an unknown parameter name.
+        CalibrationError: an unknown parameter name or weighting.
     """
     bad = [p for p in params if p not in FITTABLE]
     if bad or not params:
         raise CalibrationError(f"fit={list(params)}: allowed a non-empty subset of {list(FITTABLE)}")
+    rig = rig or Rig()
+    weighting, sigma = _weights(indenters, weights)
+    fit_k = "rig_stiffness_n_per_mm" in params
     start = {"gel_modulus_mpa": sensor_cfg.gel_modulus_mpa, "gel_stiffening": sensor_cfg.gel_stiffening,
-             "rig_stiffness_n_per_mm": rig_k or 100.0, "gel_thickness_mm": sensor_cfg.gel_thickness_mm,
+             "rig_stiffness_n_per_mm": rig.stiffness_n_per_mm or 50.0, "rig_tilt_deg": rig.tilt_deg,
+             "rig_contact_offset_mm": rig.contact_offset_mm, "gel_thickness_mm": sensor_cfg.gel_thickness_mm,
              "gel_poisson": sensor_cfg.gel_poisson}
     structural = [p for p in params if p in ("gel_thickness_mm", "gel_poisson")]
     cache: dict[tuple, ForceCurves] = {}
 
-    def curves_for(values: dict) -> ForceCurves:
-        key = tuple(round(values[p], 6) for p in ("gel_thickness_mm", "gel_poisson"))
+    def rendered(t: float, nu: float, tilt: float) -> ForceCurves:
+        key = (round(t, 6), round(nu, 6), round(tilt, 6))
         if key not in cache:
             cfg = replace(sensor_cfg, gel_thickness_mm=key[0], gel_poisson=key[1])
-            cache[key] = force_curves(indenters, cfg, window, base)
+            cache[key] = force_curves(indenters, cfg, window, base, key[2], rig.tilt_azimuth_deg)
         return cache[key]
 
-    def unpack(x) -> dict:
-        v = dict(start)
-        v.update(zip(params, (float(t) for t in x), strict=True))
-        return v
+    def curves_for(v: dict, exact: bool) -> ForceCurves:
+        if "rig_tilt_deg" in params and not exact:
+            return interpolate_curves([rendered(v["gel_thickness_mm"], v["gel_poisson"], t) for t in tilt_grid_deg],
+                                      v["rig_tilt_deg"])
+        return rendered(v["gel_thickness_mm"], v["gel_poisson"], v["rig_tilt_deg"])
 
-    def residuals(x) -> np.ndarray:
-        v = unpack(x)
-        c = curves_for(v)
-        k = v["rig_stiffness_n_per_mm"] if ("rig_stiffness_n_per_mm" in params or rig_k) else None
-        return np.concatenate([(predict(c, i.name, i.depth_mm, v["gel_modulus_mpa"], v["gel_stiffening"], k)
-                                - i.force_n) / i.force_n for i in indenters])
+    def rig_of(v: dict) -> Rig:
+        return replace(rig, stiffness_n_per_mm=v["rig_stiffness_n_per_mm"] if fit_k else rig.stiffness_n_per_mm,
+                       tilt_deg=v["rig_tilt_deg"], contact_offset_mm=v["rig_contact_offset_mm"])
 
-    lo = [BOUNDS[p][0] for p in params]
-    hi = [BOUNDS[p][1] for p in params]
-    x0 = np.clip([start[p] for p in params], lo, hi)
-    step = {"diff_step": 0.02} if structural else {}
-    res = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", **step)
-    values = unpack(res.x)
-    k = values["rig_stiffness_n_per_mm"] if ("rig_stiffness_n_per_mm" in params or rig_k) else None
-    c = curves_for(values)
-    sim = {i.name: predict(c, i.name, i.depth_mm, values["gel_modulus_mpa"], values["gel_stiffening"], k)
+    def solve(names: list[str], v0: dict, exact: bool):
+        def unpack(x) -> dict:
+            v = dict(v0)
+            v.update(zip(names, (float(t) for t in x), strict=True))
+            return v
+
+        def residuals(x) -> np.ndarray:
+            v = unpack(x)
+            c, r = curves_for(v, exact), rig_of(v)
+            return np.concatenate([(predict(c, i.name, i.depth_mm, v["gel_modulus_mpa"], v["gel_stiffening"], r)
+                                    - i.force_n) / sigma[i.name] for i in indenters])
+
+        lo = [BOUNDS[p][0] for p in names]
+        hi = [BOUNDS[p][1] for p in names]
+        step = {"diff_step": 0.02} if structural else {}
+        starts = [v0]
+        if "rig_tilt_deg" in names:  # the cost has more than one valley along the tilt
+            starts = [{**v0, "rig_tilt_deg": t} for t in (0.25, 0.75, 1.5)]
+        best = None
+        for s0 in starts:
+            x0 = np.clip([s0[p] for p in names], lo, hi)
+            res = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", **step)
+            if best is None or res.cost < best.cost:
+                best = res
+        return unpack(best.x)
+
+    values = solve(list(params), start, exact=False)
+    if "rig_tilt_deg" in params:  # refine the rest on curves rendered at the tilt found
+        rest = [p for p in params if p not in ("rig_tilt_deg", *structural)]
+        if rest:
+            values = solve(rest, values, exact=True)
+    c, r = curves_for(values, exact=True), rig_of(values)
+    sim = {i.name: predict(c, i.name, i.depth_mm, values["gel_modulus_mpa"], values["gel_stiffening"], r)
            for i in indenters}
-    return report(indenters, sim, values, k, params, window)
+    rep = report(indenters, sim, values, r, params, window)
+    rep["weights"] = weighting
+    return rep
 
 
-def report(indenters: list[Indenter], sim: dict[str, np.ndarray], values: dict, rig_k: float | None,
+def report(indenters: list[Indenter], sim: dict[str, np.ndarray], values: dict, rig: Rig,
            params: list[str], window: SensingWindow) -> dict:
     """The calibration's numbers: parameters, per-press table, per-indenter exponents, pooled fits, errors."""
     table, errs, inside = [], [], 0
@@ -271,7 +439,7 @@ def report(indenters: list[Indenter], sim: dict[str, np.ndarray], values: dict, 
                                                       "gel_poisson")}
     return {
         "fitted": list(params), "sensor": sensor,
-        "rig_stiffness_n_per_mm": None if rig_k is None else round(float(rig_k), 4),
+        **rig.as_dict(),
         "mae_pct": round(100 * float(np.mean(np.abs(errs))), 3),
         "max_abs_error_pct": round(100 * float(np.max(np.abs(errs))), 3),
         "rmse_n": round(float(np.sqrt(np.mean([(r["sim_n"] - r["real_n"]) ** 2 for r in table]))), 4),
@@ -284,13 +452,29 @@ def report(indenters: list[Indenter], sim: dict[str, np.ndarray], values: dict, 
     }
 
 
+def shipped_summary(rep: dict, made_by: str) -> dict:
+    """The report in the format of ``twin/assets/gel_fit.json`` (the sensor's defaults read ``parameters``)."""
+    fitted_gel = [p for p in rep["fitted"] if p.startswith("gel_")]
+    return {
+        "parameters": {k: rep["sensor"][k] for k in ("gel_modulus_mpa", "gel_stiffening")},
+        "fixed": {k: rep["sensor"][k] for k in ("gel_thickness_mm", "gel_poisson") if k not in fitted_gel},
+        "rig": {k: rep[k] for k in ("rig_stiffness_n_per_mm", "rig_tilt_deg", "rig_tilt_azimuth_deg",
+                                    "rig_contact_offset_mm", "first_contact_n")},
+        "fitted": rep["fitted"], "weights": rep.get("weights"), "made_by": made_by,
+        **{k: rep[k] for k in ("mae_pct", "max_abs_error_pct", "rmse_n", "within_one_std", "max_abs_exponent_error",
+                               "indenters", "pooled_real", "pooled_sim")},
+    }
+
+
 def table_markdown(rep: dict) -> str:
     """``calibration.md``: parameters, errors, per-indenter exponents and the per-press table."""
     s = rep["sensor"]
     lines = ["# Gel calibration", "",
              f"Fitted: {', '.join(rep['fitted'])}. Gel: E = {s['gel_modulus_mpa']} MPa, ν = {s['gel_poisson']}, "
-             f"t = {s['gel_thickness_mm']} mm, ζ = {s['gel_stiffening']}; rig stiffness "
-             f"{rep['rig_stiffness_n_per_mm'] or '∞'} N/mm.", "",
+             f"t = {s['gel_thickness_mm']} mm, ζ = {s['gel_stiffening']}; rig: stiffness "
+             f"{rep['rig_stiffness_n_per_mm'] or '∞'} N/mm, tilt {rep['rig_tilt_deg']}° (axis at "
+             f"{rep['rig_tilt_azimuth_deg']}°), first contact at {rep['first_contact_n']} N + "
+             f"{rep['rig_contact_offset_mm']} mm. Residuals weighted by {rep.get('weights', 'relative')}.", "",
              f"Mean absolute error {rep['mae_pct']} % (max {rep['max_abs_error_pct']} %), RMSE {rep['rmse_n']} N, "
              f"{rep['within_one_std']} presses within the real ±1 std.", "",
              f"Pooled F = c·A^a·d^b (flat punches) — real: {rep['pooled_real']}; simulated: {rep['pooled_sim']}.", "",

@@ -84,17 +84,26 @@ class CalibrateAppConfig(RunConfig):
     """``braille-calibrate``: fit the gel to real presses (twin.calibration).
 
     ``data``: a force–indentation file (null: the shipped Xense G1 presses,
-    ``twin/assets/xense_gel_force.json``); ``fit``: which of ``gel_modulus_mpa``, ``gel_stiffening``,
-    ``rig_stiffness_n_per_mm``, ``gel_thickness_mm``, ``gel_poisson`` to fit (the others stay at
-    ``sensor``'s values); ``rig_stiffness_n_per_mm``: the test rig's series stiffness (N/mm; null: rigid
-    unless fitted); ``name``: of the written ``sensor/<name>.yaml``.
+    ``twin/assets/xense_gel_force.json``); ``fit``: which of ``twin.calibration.FITTABLE`` to fit (the
+    others stay at ``sensor``'s and the ``rig_*`` values). The rig (twin.calibration.Rig, never given
+    to the sensor): ``rig_stiffness_n_per_mm`` its series stiffness (N/mm; null: rigid unless
+    fitted), ``rig_tilt_deg`` / ``rig_tilt_azimuth_deg`` the indenter face's misalignment,
+    ``first_contact_n`` the force at which it declares first contact (the shipped presses: 0.025 N)
+    and ``rig_contact_offset_mm`` its travel past that before counting. ``weights``: ``std`` (χ²),
+    ``relative`` or ``auto``. ``name``: of the written ``sensor/<name>.yaml``.
     """
 
     out_dir: str | None = "outputs/calibrate"
     data: str | None = None
     indenters: list[str] | None = None
-    fit: list[str] = field(default_factory=lambda: ["gel_modulus_mpa", "gel_stiffening", "rig_stiffness_n_per_mm"])
+    fit: list[str] = field(default_factory=lambda: ["gel_modulus_mpa", "gel_stiffening", "rig_stiffness_n_per_mm",
+                                                    "rig_tilt_deg", "rig_contact_offset_mm"])
     rig_stiffness_n_per_mm: float | None = None
+    rig_tilt_deg: float = 0.0
+    rig_tilt_azimuth_deg: float = 0.0
+    rig_contact_offset_mm: float = 0.0
+    first_contact_n: float = 0.025
+    weights: str = "auto"
     name: str = "calibrated"
     plot: bool = True
     sensor: SensorConfig = field(default_factory=SensorConfig)
@@ -102,16 +111,23 @@ class CalibrateAppConfig(RunConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from twin.calibration import FITTABLE
+        from twin.calibration import FITTABLE, WEIGHTS
 
         bad = [p for p in self.fit if p not in FITTABLE]
         if bad or not self.fit:
             raise ValueError(f"fit={list(self.fit)}: allowed a non-empty subset of {list(FITTABLE)}")
-        k = self.rig_stiffness_n_per_mm
-        if k is not None and not (math.isfinite(k) and k > 0):
-            raise ValueError(f"rig_stiffness_n_per_mm={k}: must be > 0 (N/mm) or null")
+        if self.weights not in WEIGHTS:
+            raise ValueError(f"weights={self.weights!r}: allowed {list(WEIGHTS)}")
+        self.rig()  # its range checks name the field
         if not re.fullmatch(r"[A-Za-z0-9_-]+", self.name):
             raise ValueError(f"name={self.name!r}: letters, digits, '_' and '-' only (it names a config file)")
+
+    def rig(self):
+        """The press rig these fields describe (twin.calibration.Rig)."""
+        from twin.calibration import Rig
+
+        return Rig(self.rig_stiffness_n_per_mm, self.rig_tilt_deg, self.rig_tilt_azimuth_deg,
+                   self.rig_contact_offset_mm, self.first_contact_n)
 
     def resolved_data(self) -> Path:
         """The force file: ``data`` (relative to the launch directory) or the shipped presses."""

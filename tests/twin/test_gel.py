@@ -86,28 +86,72 @@ def test_flat_punch_depth_equals_the_indentation_in_the_sensor():
 
 
 def test_shipped_gel_reproduces_the_real_presses():
-    """The shipped defaults on the shipped presses: the issue's targets, and what misses (reported)."""
-    from twin.calibration import force_curves, load_presses, predict, report
+    """The shipped defaults on the shipped presses, through the rig the fit found: the issue's targets."""
+    from twin.calibration import Rig, force_curves, load_presses, predict, report
 
     fit = json.loads((Path(__file__).resolve().parents[2] / "twin" / "assets" / "gel_fit.json").read_text())
+    rig = Rig(**{k.removeprefix("rig_"): v for k, v in fit["rig"].items()})
+    assert rig.tilt_deg > 0 and rig.first_contact_n == 0.025 and rig.stiffness_n_per_mm > 0
     indenters = load_presses(DATA)
     cfg = SensorConfig()
-    curves = force_curves(indenters, cfg, SensingWindow())
-    k = fit["rig_stiffness_n_per_mm"]
-    sim = {i.name: predict(curves, i.name, i.depth_mm, cfg.gel_modulus_mpa, cfg.gel_stiffening, k) for i in indenters}
+    curves = force_curves(indenters, cfg, SensingWindow(), tilt_deg=rig.tilt_deg, azimuth_deg=rig.tilt_azimuth_deg)
+    sim = {i.name: predict(curves, i.name, i.depth_mm, cfg.gel_modulus_mpa, cfg.gel_stiffening, rig)
+           for i in indenters}
     rep = report(indenters, sim, {"gel_modulus_mpa": cfg.gel_modulus_mpa, "gel_stiffening": cfg.gel_stiffening,
-                                  "gel_thickness_mm": cfg.gel_thickness_mm, "gel_poisson": cfg.gel_poisson}, k, [],
+                                  "gel_thickness_mm": cfg.gel_thickness_mm, "gel_poisson": cfg.gel_poisson}, rig, [],
                  SensingWindow())
     assert rep["mae_pct"] <= 8.0
     assert rep["mae_pct"] == pytest.approx(fit["mae_pct"], abs=0.05)  # the shipped report is this model's
     assert abs(rep["pooled_sim"]["area_exponent"] - rep["pooled_real"]["area_exponent"]) < 0.05  # ~√A, not A
     assert abs(rep["pooled_sim"]["depth_exponent"] - rep["pooled_real"]["depth_exponent"]) < 0.05
-    # every indenter stiffens like the real one, to 0.11 in the exponent (the issue asks 0.05: see docs/twin.md)
-    assert rep["max_abs_exponent_error"] < 0.11
-    # the old Winkler model (p = E·δ/t, linear, ∝ area) missed by 14–68 %; this one is within 10 % from 0.3 mm on
+    assert rep["max_abs_exponent_error"] <= 0.05  # every indenter stiffens like the real one
+    assert int(rep["within_one_std"].split("/")[0]) >= 45  # most presses inside the real runs' spread
+    # the old Winkler model (p = E·δ/t, linear, ∝ area) missed by 14–68 %; this one is within 8 % from 0.3 mm on
     for i in indenters:
         deep = i.depth_mm >= 0.3
-        assert np.all(np.abs(sim[i.name][deep] - i.force_n[deep]) / i.force_n[deep] < 0.10)
+        assert np.all(np.abs(sim[i.name][deep] - i.force_n[deep]) / i.force_n[deep] < 0.08)
+
+
+def test_a_misaligned_press_starts_on_an_edge_and_steepens_large_punches_more():
+    """The rig's tilt: first contact at the face's lowest edge, full-face force later; a wider face engages later."""
+    from twin.calibration import indenter_heightmap, power_law_exponent, press_pose, simulated_force
+
+    sensor = TactileSensor()
+    d = np.array([0.05, 0.1, 0.2, 0.3, 0.4])
+    exps = {}
+    for r in (3.0, 5.0):
+        hm, top = indenter_heightmap({"kind": "circle", "radius_mm": r}, sensor.window)
+        T = press_pose(hm, 0.1, tilt_deg=1.0)
+        c, s = np.cos(np.radians(1.0)), np.sin(np.radians(1.0))
+        assert T[2, 3] * c == pytest.approx(0.1 - top * c - r * s, abs=1e-3)  # measured from the lowest edge
+        edge, face = (simulated_force(sensor, hm, 0.02, tilt_deg=t) for t in (1.0, 0.0))
+        assert edge < 0.3 * face  # at first an edge touches, not the face
+        flat = np.array([simulated_force(sensor, hm, x) for x in d])
+        tilted = np.array([simulated_force(sensor, hm, x, tilt_deg=1.0) for x in d])
+        assert np.all(tilted < flat)
+        exps[r] = power_law_exponent(d, tilted) - power_law_exponent(d, flat)
+    assert exps[5.0] > exps[3.0] > 0.0
+
+
+def test_calibrate_recovers_a_known_rig():
+    """Presses made through a known tilted, soft rig with a force threshold: the fit finds gel and rig again."""
+    from twin.calibration import Indenter, Rig, fit, force_curves, predict
+
+    truth_rig = Rig(stiffness_n_per_mm=60.0, tilt_deg=0.8, contact_offset_mm=0.02, first_contact_n=0.025)
+    truth = SensorConfig(gel_modulus_mpa=0.6, gel_stiffening=10.0)
+    d = np.arange(0.05, 0.61, 0.05)
+    shells = [Indenter(n, {"kind": "circle", "radius_mm": r}, d, np.ones_like(d), np.zeros_like(d))
+              for n, r in (("circle_r3", 3.0), ("circle_r5", 5.0))]
+    curves = force_curves(shells, truth, SensingWindow(), tilt_deg=0.8)
+    presses = [Indenter(i.name, i.shape, d, predict(curves, i.name, d, 0.6, 10.0, truth_rig), np.zeros_like(d))
+               for i in shells]
+    rep = fit(presses, SensorConfig(), SensingWindow(),
+              ["gel_modulus_mpa", "gel_stiffening", "rig_stiffness_n_per_mm", "rig_tilt_deg", "rig_contact_offset_mm"],
+              Rig(first_contact_n=0.025), tilt_grid_deg=(0.0, 0.5, 1.0, 1.5))
+    assert rep["weights"] == "relative" and rep["mae_pct"] < 1.0
+    assert rep["rig_tilt_deg"] == pytest.approx(0.8, abs=0.15)
+    assert rep["sensor"]["gel_modulus_mpa"] == pytest.approx(0.6, rel=0.1)
+    assert rep["rig_stiffness_n_per_mm"] == pytest.approx(60.0, rel=0.15)
 
 
 def test_braille_contact_forces_and_the_sensor_range(en01, location):
@@ -135,16 +179,17 @@ def test_calibrate_fits_and_writes_a_config_the_apps_accept(tmp_path):
     sensor = TactileSensor(truth)
     doc = {"indenters": {}}
     for name, shape in {"circle_r4": None, "ball": {"kind": "sphere", "radius_mm": 6.0}}.items():
-        hm, top = indenter_heightmap(shape or {"kind": "circle", "radius_mm": 4.0}, sensor.window)
+        hm, _top = indenter_heightmap(shape or {"kind": "circle", "radius_mm": 4.0}, sensor.window)
         d = [0.1, 0.2, 0.3, 0.4]
-        doc["indenters"][name] = {"depth_mm": d, "fz_mean_N": [simulated_force(sensor, hm, top, x) for x in d]}
+        doc["indenters"][name] = {"depth_mm": d, "fz_mean_N": [simulated_force(sensor, hm, x) for x in d]}
         if shape:
             doc["indenters"][name]["shape"] = shape
     data = tmp_path / "presses.json"
     data.write_text(json.dumps(doc))
     with initialize_config_module(config_module="conf", version_base="1.3"):
         app = to_object(compose("calibrate", overrides=[f"data={data}", "name=mine", "plot=false",
-                                                        "fit=[gel_modulus_mpa,gel_stiffening]"]), CalibrateAppConfig)
+                                                        "fit=[gel_modulus_mpa,gel_stiffening]",
+                                                        "first_contact_n=0"]), CalibrateAppConfig)
     out = tmp_path / "out"
     _run(app, out)
     rep = json.loads((out / "calibration.json").read_text())
@@ -168,6 +213,10 @@ def test_calibrate_refuses_bad_input(tmp_path):
         CalibrateAppConfig(fit=["spring"])
     with pytest.raises(ValueError, match="rig_stiffness_n_per_mm=-1"):
         CalibrateAppConfig(rig_stiffness_n_per_mm=-1.0)
+    with pytest.raises(ValueError, match="rig_tilt_deg=7.0: allowed 0.0 to 3.0"):
+        CalibrateAppConfig(rig_tilt_deg=7.0)
+    with pytest.raises(ValueError, match="weights='chi'"):
+        CalibrateAppConfig(weights="chi")
     with pytest.raises(FileNotFoundError, match="data='nope.json'"):
         CalibrateAppConfig(data="nope.json").resolved_data()
     bad = tmp_path / "bad.json"
@@ -184,3 +233,6 @@ def test_calibrate_refuses_bad_input(tmp_path):
         load_presses(bad)
     with pytest.raises(CalibrationError, match="fit=\\[\\]"):
         fit(load_presses(DATA, ["circle_r3"]), SensorConfig(), SensingWindow(), [], None)
+    bad.write_text(json.dumps({"indenters": {"circle_r3": {"depth_mm": [0.1, 0.2], "fz_mean_N": [1, 2]}}}))
+    with pytest.raises(CalibrationError, match="weights='std': indenter 'circle_r3'"):
+        fit(load_presses(bad), SensorConfig(), SensingWindow(), ["gel_modulus_mpa"], None, weights="std")

@@ -8,7 +8,9 @@
   contact of corpus plate en01 and at a tilted (0.4°, −0.3°, 0.5°), offset, 0.05 mm deeper contact where
   the gel meets the base in one corner (the costly case), and there with the colour image too
   (``rgb=True``). ``first_frame_s``: the first frame of a process (kernels loaded from numba's cache, or
-  compiled on a machine's very first run).
+  compiled on a machine's very first run). ``contact_solve_*``: the gel's contact solve alone on each
+  case's interference, as the sensor runs it (``auto``: few cells iterate on their influence matrix)
+  and with FFT convolutions only (``fft_only``), side by side.
 * ``camera``: PyBullet's TinyRenderer depth camera (``getCameraImage``, ``ER_TINY_RENDERER``) at the
   same resolution looking at the same plate (slab box + one sphere per dot) from the sensor pose,
   measured in the same run; ``ratio`` = sensor frames/s ÷ camera frames/s (target ≥ 40, ≥ 500 frames/s).
@@ -60,6 +62,24 @@ def bench_sensor(plate, hm, frames: int) -> dict:
         dt = (time.perf_counter() - t0) / frames
         out[name] = {"ms_per_frame": round(dt * 1000, 3), "frames_per_s": round(1 / dt, 1)}
     out["first_frame_s"] = round(first, 3)
+    # the contact solve alone, on each case's interference: few-cell (compiled) vs FFT iteration, side by side
+    captured = []
+    solve = sensor.gel.solve
+    sensor.gel.solve = lambda g: captured.append(g.copy()) or solve(g)
+    for name, T in (("ideal_contact", ideal), ("tilted_deep", tilted)):
+        captured.clear()
+        sensor.render(hm, T, rng)
+        g = captured[0]
+        row = {"cells_in_reach": int((g > 0).sum()), "dense_max": sensor.gel.dense_max}
+        for label, dense_max in (("auto", sensor.gel.dense_max), ("fft_only", 0)):
+            sensor.gel.dense_max, keep = dense_max, sensor.gel.dense_max
+            t0 = time.perf_counter()
+            for _ in range(frames):
+                solve(g)
+            row[f"{label}_ms"] = round((time.perf_counter() - t0) / frames * 1000, 3)
+            sensor.gel.dense_max = keep
+        out[f"contact_solve_{name}"] = row
+    sensor.gel.solve = solve
     return out
 
 
@@ -141,7 +161,8 @@ def main() -> None:
         "sensor": sensor,
         "camera_tinyrenderer_depth": camera,
         "ratio_sensor_over_camera": {
-            k: round(v["frames_per_s"] / camera["frames_per_s"], 1) for k, v in sensor.items() if isinstance(v, dict)
+            k: round(v["frames_per_s"] / camera["frames_per_s"], 1) for k, v in sensor.items()
+            if isinstance(v, dict) and "frames_per_s" in v
         },
         "targets": {"sensor_frames_per_s": 500, "ratio": 40},
         "press_cycle": press,

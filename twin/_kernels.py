@@ -542,3 +542,125 @@ def contrast(gray, hist, p_lo, p_hi, min_range, out):  # pragma: no cover - comp
         o8[i] = (lw[x & 255] | (lw[(x >> 8) & 255] << 8) | (lw[(x >> 16) & 255] << 16) | (lw[(x >> 24) & 255] << 24)
                  | (lw[(x >> 32) & 255] << 32) | (lw[(x >> 40) & 255] << 40) | (lw[(x >> 48) & 255] << 48)
                  | (lw[x >> 56] << 56))
+
+
+# -- the gel's contact on few cells -------------------------------------------------------------------
+
+@njit(**_JIT)
+def influence_matrix(table, rows, cols, ny, nx, out):  # pragma: no cover - compiled
+    """``out[a, b]`` = the layer's influence of cell ``a``'s pressure on cell ``b`` (mm/MPa).
+
+    ``table``: :meth:`twin.gel.GelLayer._offset_table` (every offset of a ``ny × nx`` grid, indexed
+    like the FFT convolution's kernel: the response at ``b`` to a load at ``a`` is the entry of offset
+    ``b − a``); ``rows``/``cols``: the cells' grid indices. Row ``a`` holds cell ``a``'s influence on
+    every cell, as :func:`_influence` reads it.
+    """
+    m = rows.shape[0]
+    for a in range(m):
+        ra = ny - 1 - rows[a]
+        ca = nx - 1 - cols[a]
+        for b in range(m):
+            out[a, b] = table[ra + rows[b], ca + cols[b]]
+
+
+@njit(**_JIT)
+def _influence(A, x, out):  # pragma: no cover - compiled
+    """``out[i] = Σ_b x[b]·A[b, i]`` (the displacement of loads ``x``), over the non-zero x[b] in a fixed order."""
+    m = x.shape[0]
+    for i in range(m):
+        out[i] = 0.0
+    for b in range(m):
+        xb = x[b]
+        if xb != 0.0:
+            for i in range(m):
+                out[i] += xb * A[b, i]
+
+
+@njit(**_JIT)
+def contact_cg(A, g, p_start, tol, max_iter, p):  # pragma: no cover - compiled
+    """Polonsky & Keer's conjugate gradient on the cells that may touch; returns the iterations used.
+
+    The same iteration as :meth:`twin.gel.GelLayer._cg` (which runs it with FFT convolutions on a
+    box): the pressure ``p`` (MPa) of the cells whose interference ``g`` (mm) is positive, with
+    ``A`` their :func:`influence_matrix`; ``p_start`` is the first guess (and the restart).
+    """
+    m = g.shape[0]
+    for i in range(m):
+        p[i] = p_start[i]
+    t = np.zeros(m)
+    w = np.empty(m)
+    r = np.empty(m)
+    g_old = 1.0
+    delta = 0.0
+    it = 0
+    for it in range(1, max_iter + 1):  # noqa: B007 - the count is returned
+        _influence(A, p, w)
+        n_s = 0
+        G = 0.0
+        for i in range(m):
+            if p[i] > 0.0:
+                n_s += 1
+                G += (w[i] - g[i]) ** 2
+        if n_s == 0:  # everything lost contact: restart from the interference
+            for i in range(m):
+                p[i] = p_start[i]
+            continue
+        coef = delta * G / g_old
+        for i in range(m):
+            t[i] = (w[i] - g[i]) + coef * t[i] if p[i] > 0.0 else 0.0
+        g_old = G
+        _influence(A, t, r)
+        den = 0.0
+        num = 0.0
+        for i in range(m):
+            if p[i] > 0.0:
+                den += r[i] * t[i]
+                num += (w[i] - g[i]) * t[i]
+        tau = num / den if den != 0.0 else 0.0
+        over = False
+        change = 0.0
+        total = 0.0
+        for i in range(m):
+            old = p[i]
+            new = old - tau * t[i]
+            if new < 0.0:
+                new = 0.0
+            gap = w[i] - g[i]
+            if old <= 0.0 and gap < 0.0:  # the gel passes through the indenter here: bring it into contact
+                over = True
+                new -= tau * gap
+            p[i] = new
+            change += abs(new - old)
+            total += new
+        delta = 0.0 if over else 1.0
+        if total <= 0.0:
+            continue
+        if change / total < tol:
+            break
+    return it
+
+
+@njit(**_JIT)
+def resample(x, ri, rw, ci, cw, tmp, out):  # pragma: no cover - compiled
+    """Separable resampling: ``out[i, j] = Σ_b cw[j, b] · (Σ_a rw[i, a] · x[ri[i, a], :])[ci[j, b]]``.
+
+    Rows first, then columns, each tap added in order from 0 (the arithmetic of
+    :func:`twin.sensor._halve` and :func:`twin.sensor._double` applied along axis 0, then axis 1:
+    the same bits). ``tmp``: scratch of shape ``(len(ri), x.shape[1])``.
+    """
+    n_rows, n_cols = out.shape
+    n_in = x.shape[1]
+    for i in range(n_rows):
+        for j in range(n_in):
+            tmp[i, j] = 0.0
+        for a in range(ri.shape[1]):
+            wa = rw[i, a]
+            src = ri[i, a]
+            for j in range(n_in):
+                tmp[i, j] += wa * x[src, j]
+    for i in range(n_rows):
+        for j in range(n_cols):
+            out[i, j] = 0.0
+        for b in range(ci.shape[1]):
+            for j in range(n_cols):
+                out[i, j] += cw[j, b] * tmp[i, ci[j, b]]

@@ -1,7 +1,7 @@
 """Contact mechanics of the sensor's gel: an elastic layer on a rigid backing, pressed through unilateral contact.
 
-Pure code (numpy/scipy): from a rigid interference map to the contact pressure, the gel surface's
-displacement and the normal force. Units: mm, MPa (= N/mm²), N.
+Pure code (numpy/scipy, one compiled loop): from a rigid interference map to the contact pressure, the gel
+surface's displacement and the normal force. Units: mm, MPa (= N/mm²), N.
 
 **The layer.** A linear elastic layer of thickness t (Young's modulus E, Poisson's ratio ν) bonded
 to a rigid backing, its free surface loaded by a normal pressure p without shear (a frictionless
@@ -27,9 +27,13 @@ the undeformed gel surface; ≤ 0 where it does not reach it) the pressure solve
 
 i.e. the gel surface follows the indenter exactly where it is pressed and sags (never through the
 indenter) elsewhere. It is solved for a prescribed approach (the sensor pose is given) with
-Polonsky & Keer's conjugate-gradient method (Wear 231, 1999) and convolutions by FFT on a
-zero-padded grid (Liu, Wang & Liu's DC-FFT, Wear 243, 2000), over the bounding box of the
-indenter's footprint; the surface displacement is then K ∗ p everywhere.
+Polonsky & Keer's conjugate-gradient method (Wear 231, 1999). Only the cells with g > 0 can carry
+pressure, and the iteration reads the displacement only there, so it runs on them alone: for a
+contact of few cells (a Braille press touches only the dot caps: ≈ 250–400 of the 50 × 88 cells)
+with their influence matrix, compiled (``twin._kernels.contact_cg``); for a broad one with
+convolutions by FFT on a zero-padded grid (Liu, Wang & Liu's DC-FFT, Wear 243, 2000) over the
+bounding box of the indenter's footprint. Both are the same iteration (tested to agree to 1e-6 mm);
+the surface displacement is then K ∗ p everywhere, by FFT.
 
 **Finite strain.** A linear layer gives F ∝ d for a flat punch; the real gel stiffens (F ∝ d^1.1–1.2,
 most for the largest punches). The model adds the second-order term of the gel column's
@@ -50,6 +54,8 @@ from functools import lru_cache
 import numpy as np
 import scipy.fft as sfft
 from scipy import special
+
+from twin import _kernels
 
 RHO_MAX = 25.0  # the correction table reaches r = 25·t (beyond any grid the twin uses)
 
@@ -120,8 +126,11 @@ class GelLayer:
         max_iter: iteration cap (the solution of the last iteration is returned, its residual reported).
     """
 
+    DENSE_MAX = 1000  # up to this many cells in reach, the solve iterates on them with their influence matrix
+
     def __init__(self, modulus_mpa: float, poisson: float, thickness_mm: float, stiffening: float,
-                 shape: tuple[int, int], cell_mm: tuple[float, float], tol: float = 1e-4, max_iter: int = 100):
+                 shape: tuple[int, int], cell_mm: tuple[float, float], tol: float = 1e-4, max_iter: int = 100,
+                 dense_max: int | None = None):
         if not (modulus_mpa > 0 and 0 <= poisson < 0.5 and thickness_mm > 0 and stiffening >= 0):
             raise ValueError(f"gel: need E > 0, 0 <= nu < 0.5, t > 0, zeta >= 0; got {modulus_mpa}, {poisson}, "
                              f"{thickness_mm}, {stiffening}")
@@ -129,6 +138,7 @@ class GelLayer:
         self.ny, self.nx = (int(v) for v in shape)
         self.hy, self.hx = (float(v) for v in cell_mm)
         self.tol, self.max_iter = float(tol), int(max_iter)
+        self.dense_max = self.DENSE_MAX if dense_max is None else int(dense_max)
         self._table = self._offset_table(self.ny, self.nx)  # K for every offset, (2ny − 1, 2nx − 1), mm/MPa
         self._full_hat = self._spectrum(self.ny, self.nx)
         self._box_spectra: dict[tuple[int, int], np.ndarray] = {}  # boxes are quantised: few shapes
@@ -192,6 +202,16 @@ class GelLayer:
         p = np.zeros_like(g)
         if not mask.any():
             return ContactSolution(p, np.zeros_like(g), 0.0, 0, 0.0)
+        cells = np.flatnonzero(mask)
+        if len(cells) <= self.dense_max:  # few cells may touch (Braille caps): iterate on them alone
+            rows, cols = np.divmod(cells, self.nx)
+            A = np.empty((len(cells), len(cells)))
+            _kernels.influence_matrix(self._table, rows, cols, self.ny, self.nx, A)
+            gc = g.ravel()[cells]
+            pc = np.empty_like(gc)
+            it = _kernels.contact_cg(A, gc, gc * (self.E / self.t), self.tol, self.max_iter, pc)
+            p.ravel()[cells] = pc
+            return self._finish(g, p, it)
         rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
         r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
         # quantise the box (few distinct FFT shapes: their spectra are cached), keep it inside the grid
@@ -200,6 +220,10 @@ class GelLayer:
         box = (slice(r0, r0 + bh), slice(c0, c0 + bw))
         pb, it = self._cg(g[box], mask[box], self._box_spectrum(bh, bw))
         p[box] = pb
+        return self._finish(g, p, it)
+
+    def _finish(self, g: np.ndarray, p: np.ndarray, it: int) -> ContactSolution:
+        """The surface's displacement everywhere, the finite-strain pressure and the force of a solved ``p``."""
         w = self.convolve(p).astype(np.float64)
         inside = p > 0
         resid = float(np.abs(w[inside] - g[inside]).max()) if inside.any() else 0.0

@@ -239,6 +239,27 @@ def _double(y: np.ndarray, n: int, axis: int) -> np.ndarray:
     return np.moveaxis(out, 0, axis)
 
 
+def _halve_taps(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_halve` along an axis of ``n`` samples as taps ``(index, weight)``, shape ``(⌈n/2⌉, 3)``."""
+    if n % 2 == 0:
+        k = np.arange(n // 2)
+        return np.stack([2 * k, 2 * k + 1, 2 * k], 1), np.tile([0.5, 0.5, 0.0], (n // 2, 1))
+    m = (n + 1) // 2
+    idx = np.stack([2 * np.arange(m) - 1, 2 * np.arange(m), 2 * np.arange(m) + 1], 1)
+    w = np.tile([0.25, 0.5, 0.25], (m, 1))
+    w[(idx < 0) | (idx >= n)] = 0.0  # zero beyond the frame
+    return np.clip(idx, 0, n - 1), w
+
+
+def _double_taps(m: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_double` from ``m`` to ``n`` samples as taps ``(index, weight)``, shape ``(n, 2)``."""
+    pos = (np.arange(n) - 0.5) / 2.0 if n % 2 == 0 else np.arange(n) / 2.0
+    k0 = np.clip(np.floor(pos).astype(int), 0, m - 1)
+    k1 = np.clip(k0 + 1, 0, m - 1)
+    t = np.clip(pos - k0, 0.0, 1.0)
+    return np.stack([k0, k1], 1), np.stack([1 - t, t], 1)
+
+
 class TactileSensor:
     """Renders :class:`TactileFrame` s; holds the pixel grids and the no-contact reference frame.
 
@@ -318,6 +339,8 @@ class TactileSensor:
         self.contact_cell_mm = (self.pixel_y_mm * self.CONTACT_FACTOR, self.pixel_x_mm * self.CONTACT_FACTOR)
         self.gel = GelLayer(cfg.gel_modulus_mpa, cfg.gel_poisson, cfg.gel_thickness_mm, cfg.gel_stiffening,
                             self._contact_shape, self.contact_cell_mm, cfg.contact_tol, cfg.contact_max_iter)
+        self._halve_taps = (*_halve_taps(h4), *_halve_taps(w4))  # the coarse grid ↔ the contact grid, compiled
+        self._double_taps = (*_double_taps(self._contact_shape[0], h4), *_double_taps(self._contact_shape[1], w4))
         self._no_image = np.zeros((0, 0), np.uint8)
 
     def _markers(self) -> np.ndarray:
@@ -344,9 +367,13 @@ class TactileSensor:
         mirrors the solution): an even count in pairs, an odd one at every other node with
         (¼, ½, ¼) weights.
         """
-        g = _halve(_halve(coarse.astype(np.float64), 0), 1)  # δ averaged over each contact cell (mm)
+        ch, cw = self._contact_shape
+        g = np.empty((ch, cw))  # δ averaged over each contact cell (mm): _halve along 0, then 1
+        _kernels.resample(coarse.astype(np.float64), *self._halve_taps, np.empty((ch, coarse.shape[1])), g)
         sol = self.gel.solve(g)
-        up = _double(_double(sol.displacement_mm, coarse.shape[0], 0), coarse.shape[1], 1).astype(np.float32)
+        up = np.empty(coarse.shape)  # _double along 0, then 1
+        _kernels.resample(sol.displacement_mm, *self._double_taps, np.empty((coarse.shape[0], cw)), up)
+        up = up.astype(np.float32)
         sag = cv2.max(cv2.subtract(up, float(self.cfg.sag_floor_mm)), 0.0)
         return sag, sol
 

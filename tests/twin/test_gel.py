@@ -64,6 +64,35 @@ def test_unilateral_contact_conditions_for_a_flat_punch_and_a_ball():
     assert r_contact < math.sqrt(2 * 4.0 * 0.3)  # the sag lifts the gel off the ball's rim (Hertz: a² = R·d)
 
 
+def test_the_few_cell_solve_is_the_fft_solve(en01, location):
+    """Contacts of few cells iterate on their influence matrix (compiled); the FFT solve is the reference."""
+    from tests.twin.conftest import pose
+
+    h, n = 0.1, 64
+    layer = GelLayer(0.6, 0.352, 3.0, 5.0, (n, n), (h, h), tol=1e-6, max_iter=300)
+    yy, xx = (np.mgrid[0:n, 0:n] - (n - 1) / 2) * h
+    balls = [0.2 - ((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * 1.5) for cx, cy in ((-1.2, 0.0), (1.2, 0.5))]
+    g = np.maximum(*balls)  # two dot-like caps side by side: their sags interact
+    sensor = TactileSensor()
+    captured = []
+    solve = sensor.gel.solve
+    sensor.gel.solve = lambda x: captured.append(x.copy()) or solve(x)
+    _, hm = en01
+    _, _, ideal = location
+    sensor.render(hm, pose(ideal, ddepth=0.05, roll=0.8), np.random.default_rng(0))
+    for lay, interference in ((layer, g), (sensor.gel, captured[0])):
+        assert 30 < (interference > 0).sum() <= GelLayer.DENSE_MAX
+        lay.dense_max = 0
+        ref = lay.solve(interference)
+        lay.dense_max = GelLayer.DENSE_MAX
+        few = lay.solve(interference)
+        assert few.iterations == ref.iterations
+        assert few.force_n == pytest.approx(ref.force_n, rel=1e-5)
+        assert np.abs(few.displacement_mm - ref.displacement_mm).max() < 1e-6
+        assert np.array_equal(few.pressure_mpa > 0, ref.pressure_mpa > 0)
+        assert few.pressure_mpa.min() >= 0 and few.residual_mm < 2e-4
+
+
 def test_flat_punch_depth_equals_the_indentation_in_the_sensor():
     """Through the sensor: the depth map on a flat punch top is the indentation (±2 %), w ≥ δ everywhere."""
     from twin.calibration import indenter_heightmap

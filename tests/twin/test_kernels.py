@@ -297,3 +297,24 @@ def test_contrast_kernel_is_the_percentile_stretch(case, sensor):
                                                cfg.contrast_min_range, hist=hist), expected)
     if case == "dark_with_bright_dots":
         assert expected.max() == 255 and (expected == 255).mean() > 0.02  # the dots saturate, the rest spreads
+
+
+def test_compiled_resampling_is_halve_and_double_bit_for_bit():
+    """The contact grid ↔ coarse grid maps of the sensor, compiled: the same bits as the numpy reference."""
+    from twin import _kernels
+    from twin.sensor import _double, _double_taps, _halve, _halve_taps
+
+    rng = np.random.default_rng(3)
+    for h, w in ((100, 175), (99, 176), (7, 8)):
+        x = rng.random((h, w))
+        x[x < 0.7] = 0.0
+        ref = _halve(_halve(x, 0), 1)
+        out = np.empty(ref.shape)
+        _kernels.resample(x, *_halve_taps(h), *_halve_taps(w), np.empty((ref.shape[0], w)), out)
+        assert np.array_equal(out, ref)
+        y = rng.random(ref.shape)
+        back = _double(_double(y, h, 0), w, 1)
+        up = np.empty((h, w))
+        _kernels.resample(y, *_double_taps(*ref.shape[:1], h), *_double_taps(ref.shape[1], w),
+                          np.empty((h, ref.shape[1])), up)
+        assert np.array_equal(up, back)

@@ -4,6 +4,7 @@
     braille-calibrate data=my_presses.json name=mygel out_dir=outputs/mygel
     braille-calibrate 'fit=[gel_modulus_mpa,gel_stiffening]' first_contact_n=0   # a rigid, aligned rig
     braille-calibrate 'fit=[gel_modulus_mpa,gel_stiffening,gel_thickness_mm]' 'indenters=[circle_r3,circle_r5]'
+    braille-calibrate data=other_presses.json 'fit=[]' rig_file=shipped   # check the shipped gel, fit nothing
 
 Writes ``calibration.json`` (parameters, rig, errors, per-indenter exponents, pooled fits, every
 press), ``calibration.md``, ``curves.png``, ``gel_fit.json`` (the summary in the format of the

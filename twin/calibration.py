@@ -340,7 +340,9 @@ def fit(indenters: list[Indenter], sensor_cfg: SensorConfig, window: SensingWind
         tilt_grid_deg: tuple[float, ...] = TILT_GRID_DEG) -> dict:
     """Weighted least squares over every press; returns the fitted values and the report.
 
-    The parameters not in ``params`` stay at ``sensor_cfg``'s and ``rig``'s values. A fitted tilt
+    With no ``params`` nothing is fitted: the report is that of ``sensor_cfg``'s gel through ``rig``
+    (how a calibrated model is checked on presses it was not fitted to). The parameters not in
+    ``params`` stay at ``sensor_cfg``'s and ``rig``'s values. A fitted tilt
     is searched over the curves rendered at ``tilt_grid_deg`` (interpolated between them, started
     from three tilts), then the curves are rendered at the tilt found and the other parameters
     refined on them, so the report is the model's own.
@@ -349,8 +351,9 @@ def fit(indenters: list[Indenter], sensor_cfg: SensorConfig, window: SensingWind
         CalibrationError: an unknown parameter name or weighting.
     """
     bad = [p for p in params if p not in FITTABLE]
-    if bad or not params:
-        raise CalibrationError(f"fit={list(params)}: allowed a non-empty subset of {list(FITTABLE)}")
+    if bad:
+        raise CalibrationError(f"fit={list(params)}: allowed a subset of {list(FITTABLE)} ([]: evaluate the given "
+                               "gel and rig on the presses)")
     rig = rig or Rig()
     weighting, sigma = _weights(indenters, weights)
     fit_k = "rig_stiffness_n_per_mm" in params
@@ -404,7 +407,7 @@ def fit(indenters: list[Indenter], sensor_cfg: SensorConfig, window: SensingWind
                 best = res
         return unpack(best.x)
 
-    values = solve(list(params), start, exact=False)
+    values = solve(list(params), start, exact=False) if params else dict(start)
     if "rig_tilt_deg" in params:  # refine the rest on curves rendered at the tilt found
         rest = [p for p in params if p not in ("rig_tilt_deg", *structural)]
         if rest:
@@ -450,6 +453,24 @@ def report(indenters: list[Indenter], sim: dict[str, np.ndarray], values: dict, 
         "pooled_sim": pooled_fit(indenters, sim, window),
         "presses": table,
     }
+
+
+def load_rig(path: str | Path) -> Rig:
+    """The rig of a calibration's ``gel_fit.json`` (its ``rig`` map) or ``calibration.json`` (``rig_*`` fields).
+
+    Raises:
+        CalibrationError: a missing or unreadable file, or one without the rig's fields.
+    """
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+        fields = doc.get("rig", doc)
+        return Rig(fields["rig_stiffness_n_per_mm"], float(fields["rig_tilt_deg"]),
+                   float(fields["rig_tilt_azimuth_deg"]), float(fields["rig_contact_offset_mm"]),
+                   float(fields["first_contact_n"]))
+    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise CalibrationError(f"rig_file={str(p)!r}: not a gel_fit.json or calibration.json with the rig's "
+                               f"rig_* fields ({exc})") from None
 
 
 def shipped_summary(rep: dict, made_by: str) -> dict:

@@ -89,8 +89,11 @@ class CalibrateAppConfig(RunConfig):
     to the sensor): ``rig_stiffness_n_per_mm`` its series stiffness (N/mm; null: rigid unless
     fitted), ``rig_tilt_deg`` / ``rig_tilt_azimuth_deg`` the indenter face's misalignment,
     ``first_contact_n`` the force at which it declares first contact (the shipped presses: 0.025 N)
-    and ``rig_contact_offset_mm`` its travel past that before counting. ``weights``: ``std`` (χ²),
-    ``relative`` or ``auto``. ``name``: of the written ``sensor/<name>.yaml``.
+    and ``rig_contact_offset_mm`` its travel past that before counting; ``rig_file``: take them from
+    a calibration's ``gel_fit.json``/``calibration.json`` (``shipped``: the shipped one). ``fit=[]``
+    fits nothing: it reports the given gel through that rig on ``data`` (checking a calibration on
+    other presses). ``weights``: ``std`` (χ²), ``relative`` or ``auto``. ``name``: of the written
+    ``sensor/<name>.yaml``.
     """
 
     out_dir: str | None = "outputs/calibrate"
@@ -103,6 +106,7 @@ class CalibrateAppConfig(RunConfig):
     rig_tilt_azimuth_deg: float = 0.0
     rig_contact_offset_mm: float = 0.0
     first_contact_n: float = 0.025
+    rig_file: str | None = None
     weights: str = "auto"
     name: str = "calibrated"
     plot: bool = True
@@ -114,8 +118,8 @@ class CalibrateAppConfig(RunConfig):
         from twin.calibration import FITTABLE, WEIGHTS
 
         bad = [p for p in self.fit if p not in FITTABLE]
-        if bad or not self.fit:
-            raise ValueError(f"fit={list(self.fit)}: allowed a non-empty subset of {list(FITTABLE)}")
+        if bad:
+            raise ValueError(f"fit={list(self.fit)}: allowed a subset of {list(FITTABLE)} ([]: evaluate only)")
         if self.weights not in WEIGHTS:
             raise ValueError(f"weights={self.weights!r}: allowed {list(WEIGHTS)}")
         self.rig()  # its range checks name the field
@@ -123,9 +127,17 @@ class CalibrateAppConfig(RunConfig):
             raise ValueError(f"name={self.name!r}: letters, digits, '_' and '-' only (it names a config file)")
 
     def rig(self):
-        """The press rig these fields describe (twin.calibration.Rig)."""
-        from twin.calibration import Rig
+        """The press rig (twin.calibration.Rig): ``rig_file``'s if given, else the ``rig_*`` fields."""
+        from twin.calibration import Rig, load_rig
 
+        if self.rig_file is not None:
+            if self.rig_file == "shipped":
+                return load_rig(Path(str(resources.files("twin").joinpath("assets/gel_fit.json"))))
+            p = resolve_path(self.rig_file)
+            if not p.is_file():
+                raise FileNotFoundError(f"rig_file={self.rig_file!r}: no such file ({p}); give a gel_fit.json or "
+                                        "calibration.json, or 'shipped'")
+            return load_rig(p)
         return Rig(self.rig_stiffness_n_per_mm, self.rig_tilt_deg, self.rig_tilt_azimuth_deg,
                    self.rig_contact_offset_mm, self.first_contact_n)
 

@@ -234,6 +234,28 @@ def test_calibrate_fits_and_writes_a_config_the_apps_accept(tmp_path):
     assert "gel_modulus_mpa: 0.9" in proc.stdout
 
 
+def test_calibrate_checks_the_shipped_gel_on_presses_without_fitting(tmp_path):
+    """``fit=[]`` with ``rig_file=shipped``: the shipped gel and rig reported on a press file, nothing fitted."""
+    from hydra import compose, initialize_config_module
+
+    from common.app import to_object
+    from twin.calibrate_cli import _run
+    from twin.config import CalibrateAppConfig
+
+    shipped = json.loads((Path(__file__).resolve().parents[2] / "twin" / "assets" / "gel_fit.json").read_text())
+    with initialize_config_module(config_module="conf", version_base="1.3"):
+        app = to_object(compose("calibrate", overrides=["fit=[]", "rig_file=shipped", "plot=false",
+                                                        "indenters=[circle_r3,square_d8]"]), CalibrateAppConfig)
+    assert app.rig().tilt_deg == shipped["rig"]["rig_tilt_deg"]
+    _run(app, tmp_path)
+    rep = json.loads((tmp_path / "calibration.json").read_text())
+    assert rep["fitted"] == [] and rep["sensor"]["gel_modulus_mpa"] == shipped["parameters"]["gel_modulus_mpa"]
+    for name in ("circle_r3", "square_d8"):  # the shipped fit's own per-indenter numbers, recomputed
+        assert rep["indenters"][name]["mae_pct"] == pytest.approx(shipped["indenters"][name]["mae_pct"], abs=0.02)
+        assert rep["indenters"][name]["exponent_sim"] == pytest.approx(shipped["indenters"][name]["exponent_sim"],
+                                                                      abs=1e-3)
+
+
 def test_calibrate_refuses_bad_input(tmp_path):
     from twin.calibration import CalibrationError, fit, load_presses
     from twin.config import CalibrateAppConfig
@@ -260,8 +282,12 @@ def test_calibrate_refuses_bad_input(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(CalibrationError, match="not a force–indentation file"):
         load_presses(bad)
-    with pytest.raises(CalibrationError, match="fit=\\[\\]"):
-        fit(load_presses(DATA, ["circle_r3"]), SensorConfig(), SensingWindow(), [], None)
+    with pytest.raises(CalibrationError, match="fit=\\['spring'\\]"):
+        fit(load_presses(DATA, ["circle_r3"]), SensorConfig(), SensingWindow(), ["spring"], None)
+    with pytest.raises(FileNotFoundError, match="rig_file='nope.json'"):
+        CalibrateAppConfig(rig_file="nope.json")
+    with pytest.raises(CalibrationError, match="rig_file=.*rig_\\* fields"):
+        CalibrateAppConfig(rig_file=str(bad))  # not JSON
     bad.write_text(json.dumps({"indenters": {"circle_r3": {"depth_mm": [0.1, 0.2], "fz_mean_N": [1, 2]}}}))
     with pytest.raises(CalibrationError, match="weights='std': indenter 'circle_r3'"):
         fit(load_presses(bad), SensorConfig(), SensingWindow(), ["gel_modulus_mpa"], None, weights="std")

@@ -40,7 +40,8 @@ def _run(app: CalibrateAppConfig, out: Path) -> None:
              f"+sensor@twin.sensor={app.name}"] + [f"{k}: {v}" for k, v in rep["sensor"].items()]
     atomic_write_bytes(out / "sensor" / f"{app.name}.yaml", ("\n".join(lines) + "\n").encode("utf-8"))
     s = rep["sensor"]
-    print(f"E = {s['gel_modulus_mpa']} MPa, ν = {s['gel_poisson']}, t = {s['gel_thickness_mm']} mm, "
+    how = "fitted" if app.fit else "given (fit=[]: nothing fitted)"
+    print(f"{how}: E = {s['gel_modulus_mpa']} MPa, ν = {s['gel_poisson']}, t = {s['gel_thickness_mm']} mm, "
           f"ζ = {s['gel_stiffening']}; rig {rep['rig_stiffness_n_per_mm'] or '∞'} N/mm, tilt {rep['rig_tilt_deg']}°, "
           f"first contact {rep['first_contact_n']} N + {rep['rig_contact_offset_mm']} mm")
     print(f"mean absolute error {rep['mae_pct']} %, largest exponent error {rep['max_abs_exponent_error']}, "

@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
+import time
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -31,6 +32,7 @@ from common.io import atomic_write_json
 
 STAMP = "run_config.json"
 KEEP = {".hydra", STAMP}  # Hydra's own records of the run that writes here
+STAMP_WAIT_TRIES, STAMP_WAIT_S = 50, 0.1  # how long check() waits for a record another process is writing
 ALWAYS_EXCLUDED = ("out_dir", "progress", "overwrite")
 
 
@@ -83,6 +85,11 @@ def differences(recorded: dict, now: dict, limit: int = 8) -> str:
     return "; ".join(diffs[:limit]) + more
 
 
+def _stamp_in_flight(folder: Path) -> bool:
+    """Whether another process is writing the folder's record (its atomic write's temporary file exists)."""
+    return any(folder.glob(f".{STAMP}.*.tmp"))
+
+
 def _contents(folder: Path) -> list[Path]:
     return [p for p in folder.iterdir() if p.name not in KEEP and not p.name.endswith(".log")] \
         if folder.is_dir() else []
@@ -102,7 +109,7 @@ def check(folder: Path, stage: str, config: dict) -> bool | None:
         RunMismatchError: it holds another config's (or stage's, or an unrecorded) run.
     """
     folder = Path(folder)
-    for _ in range(2):  # a concurrent shard of the same run may be writing its record right now
+    for attempt in range(STAMP_WAIT_TRIES):  # a concurrent shard of the same run may be writing its record now
         rec = read_stamp(folder)
         if rec is not None:
             if rec.get("stage") == stage and rec.get("hash") == config_hash(config):
@@ -113,6 +120,9 @@ def check(folder: Path, stage: str, config: dict) -> bool | None:
                                    "to replace it, overwrite=true")
         if not _contents(folder):
             return None
+        if not _stamp_in_flight(folder) and attempt >= 1:
+            break  # outputs, and no record on its way: not a run in progress
+        time.sleep(STAMP_WAIT_S)
     raise RunMismatchError(f"out_dir={folder} holds outputs with no record of the config that made them "
                            f"({', '.join(sorted(p.name for p in _contents(folder))[:5])}). To keep them, write "
                            "elsewhere (out_dir=...); to replace them, overwrite=true")

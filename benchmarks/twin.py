@@ -64,22 +64,21 @@ def bench_sensor(plate, hm, frames: int) -> dict:
     out["first_frame_s"] = round(first, 3)
     # the contact solve alone, on each case's interference: few-cell (compiled) vs FFT iteration, side by side
     captured = []
-    solve = sensor.gel.solve
+    solve, default = sensor.gel.solve, sensor.gel.dense_max
     sensor.gel.solve = lambda g: captured.append(g.copy()) or solve(g)
     for name, T in (("ideal_contact", ideal), ("tilted_deep", tilted)):
         captured.clear()
         sensor.render(hm, T, rng)
         g = captured[0]
-        row = {"cells_in_reach": int((g > 0).sum()), "dense_max": sensor.gel.dense_max}
-        for label, dense_max in (("auto", sensor.gel.dense_max), ("fft_only", 0)):
-            sensor.gel.dense_max, keep = dense_max, sensor.gel.dense_max
+        row = {"cells_in_reach": int((g > 0).sum()), "dense_max": default}
+        for label, dense_max in (("auto", default), ("fft_only", 0)):
+            sensor.gel.dense_max = dense_max
             t0 = time.perf_counter()
             for _ in range(frames):
                 solve(g)
             row[f"{label}_ms"] = round((time.perf_counter() - t0) / frames * 1000, 3)
-            sensor.gel.dense_max = keep
         out[f"contact_solve_{name}"] = row
-    sensor.gel.solve = solve
+    sensor.gel.solve, sensor.gel.dense_max = solve, default
     return out
 
 

@@ -103,6 +103,13 @@ class Rig:
                 "rig_tilt_deg": round(self.tilt_deg, 4), "rig_tilt_azimuth_deg": round(self.tilt_azimuth_deg, 4),
                 "rig_contact_offset_mm": round(self.contact_offset_mm, 5), "first_contact_n": self.first_contact_n}
 
+    @classmethod
+    def from_dict(cls, fields: dict) -> Rig:
+        """The rig of :meth:`as_dict`'s fields (a report's, or a ``gel_fit.json``'s ``rig`` map)."""
+        k = fields["rig_stiffness_n_per_mm"]
+        return cls(None if k is None else float(k), *(float(fields[name]) for name in (
+            "rig_tilt_deg", "rig_tilt_azimuth_deg", "rig_contact_offset_mm", "first_contact_n")))
+
 
 @dataclass(frozen=True)
 class Indenter:
@@ -464,10 +471,7 @@ def load_rig(path: str | Path) -> Rig:
     p = Path(path)
     try:
         doc = json.loads(p.read_text(encoding="utf-8"))
-        fields = doc.get("rig", doc)
-        return Rig(fields["rig_stiffness_n_per_mm"], float(fields["rig_tilt_deg"]),
-                   float(fields["rig_tilt_azimuth_deg"]), float(fields["rig_contact_offset_mm"]),
-                   float(fields["first_contact_n"]))
+        return Rig.from_dict(doc.get("rig", doc))
     except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as exc:
         raise CalibrationError(f"rig_file={str(p)!r}: not a gel_fit.json or calibration.json with the rig's "
                                f"rig_* fields ({exc})") from None
@@ -479,8 +483,7 @@ def shipped_summary(rep: dict, made_by: str) -> dict:
     return {
         "parameters": {k: rep["sensor"][k] for k in ("gel_modulus_mpa", "gel_stiffening")},
         "fixed": {k: rep["sensor"][k] for k in ("gel_thickness_mm", "gel_poisson") if k not in fitted_gel},
-        "rig": {k: rep[k] for k in ("rig_stiffness_n_per_mm", "rig_tilt_deg", "rig_tilt_azimuth_deg",
-                                    "rig_contact_offset_mm", "first_contact_n")},
+        "rig": {k: rep[k] for k in Rig().as_dict()},
         "fitted": rep["fitted"], "weights": rep.get("weights"), "made_by": made_by,
         **{k: rep[k] for k in ("mae_pct", "max_abs_error_pct", "rmse_n", "within_one_std", "max_abs_exponent_error",
                                "indenters", "pooled_real", "pooled_sim")},

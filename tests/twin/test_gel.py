@@ -116,10 +116,11 @@ def test_flat_punch_depth_equals_the_indentation_in_the_sensor():
 
 def test_shipped_gel_reproduces_the_real_presses():
     """The shipped defaults on the shipped presses, through the rig the fit found: the issue's targets."""
-    from twin.calibration import Rig, force_curves, load_presses, predict, report
+    from twin.calibration import force_curves, load_presses, load_rig, predict, report
 
-    fit = json.loads((Path(__file__).resolve().parents[2] / "twin" / "assets" / "gel_fit.json").read_text())
-    rig = Rig(**{k.removeprefix("rig_"): v for k, v in fit["rig"].items()})
+    shipped = Path(__file__).resolve().parents[2] / "twin" / "assets" / "gel_fit.json"
+    fit = json.loads(shipped.read_text())
+    rig = load_rig(shipped)
     assert rig.tilt_deg > 0 and rig.first_contact_n == 0.025 and rig.stiffness_n_per_mm > 0
     indenters = load_presses(DATA)
     cfg = SensorConfig()

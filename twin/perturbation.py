@@ -27,6 +27,10 @@ Every value is a standard deviation (``distribution: normal``, truncated at 3σ)
   τ/k under the torque τ = Jᵀw of the gel's wrench w on the sensor, so the sensor backs off and slides
   (``twin.world.TwinWorld.press`` solves the equilibrium with the gel). Encoders on the motor side of
   the gear (``output_encoders: false``) do not see that twist: the measured ``T_BS`` misses it.
+  ``teach_depth`` (with a compliant arm): the operator re-teaches the tool length so that a nominal
+  command gives the ideal contact — the robot then drives every command deeper by the arm's
+  deflection along z_S at an ideal contact (``twin.world.TwinWorld.taught_depth_mm``) and reports
+  poses with the taught tool; contacts away from the ideal force still deflect by more or less.
 * **Plate** (the print, :mod:`twin.fabrication`): how the printed plate's dots and top surface depart
   from the design — per-dot height, diameter and position, the top layer's road texture. Fixed per
   plate (seeded by the plate's id), not scaled by ``scale``.
@@ -91,6 +95,9 @@ class RobotNoiseConfig:
     encoder_noise_rad: float = 2e-5
     joint_stiffness_nm_per_rad: list[float] = field(default_factory=list)  # 7 joints; empty: rigid
     output_encoders: bool = False  # True: encoders behind the gear measure its twist
+    # re-teach the nominal depth for the arm's give, as an operator does when setting up a compliant arm:
+    # the tool length is shortened by the arm's deflection along z_S at an ideal contact of the plate
+    teach_depth: bool = True
 
     def __post_init__(self) -> None:
         _check_nonneg(self, "perturbation.robot")

@@ -46,7 +46,7 @@ from scipy.spatial.transform import Rotation
 from plates.heightmap import HeightMap
 from plates.layout import Plate
 from plates.window import SensingWindow
-from twin.contact import ContactConfig, contact_depth_and_tilt
+from twin.contact import ContactConfig, contact_depth_and_tilt, ideal_T_PS, nominal_trajectory
 from twin.fabrication import printed
 from twin.inspector import Inspector, InspectorConfig
 from twin.kinematics import (
@@ -182,6 +182,8 @@ class TwinWorld:
         self.plate_body: int | None = None
         self.T_BP_nominal: np.ndarray | None = None
         self.T_BP_actual: np.ndarray | None = None
+        self.taught_depth_mm = 0.0  # how much deeper than commanded the taught tool drives (place_plate)
+        self._taught: dict[str, float] = {}  # per plate id
 
     # -- construction ---------------------------------------------------------------------------
     def _build(self) -> None:
@@ -248,8 +250,44 @@ class TwinWorld:
         self.plate_body = pb.createMultiBody(0, shape, basePosition=p, baseOrientation=q, physicsClientId=c)
         # the plate as printed (twin.fabrication): the design itself unless perturbation.plate departs from it
         self.plate, self.heightmap = plate, printed(plate, heightmap, self.perturbation.plate)
+        robot = self.perturbation.robot
+        self.taught_depth_mm = self._teach_depth() if robot.joint_stiffness_nm_per_rad and robot.teach_depth else 0.0
         self._set_joints(np.array(self.cfg.rest_pose_rad))
         return self.T_BP_actual
+
+    TEACH_TOL_MM = 0.002  # the taught depth's accuracy (a fiftieth of the inspector's ±0.1 mm depth band)
+
+    def _teach_depth(self) -> float:
+        """How much deeper than commanded the taught tool drives (mm along z_S): the arm's give at an ideal contact.
+
+        The ideal contact is the one a rigid arm gives at the nominal command (where the inspector's
+        acceptance band is centred, ``contact.indentation_ratio``). The operator teaches once per plate
+        (as printed, at its nominal placement: the placement error of a later setup is not taught
+        away), at the middle location of its first line, by test presses:
+        ``d ← d + (depth the rigid arm reaches − depth the compliant arm reaches when commanded d
+        deeper)``, each press simulated like :meth:`press` (descent, settling, the arm–gel equilibrium
+        of :meth:`comply`), until within ``TEACH_TOL_MM``. Cached per plate.
+        """
+        key = self.plate.plate_id
+        if key not in self._taught:
+            xs = nominal_trajectory(self.plate, 0, self.window)
+            T_nominal = self.T_BP_nominal @ ideal_T_PS(self.plate, 0, len(xs) // 2, self.contact, self.window)
+            z_S = T_nominal[:3, 2]
+            self._set_joints(np.array(self.cfg.rest_pose_rad))
+            T_ideal = self._reach(T_nominal)[2]  # the rigid arm's contact
+            d = 0.0
+            for _ in range(8):
+                T_cmd = T_nominal.copy()
+                T_cmd[:3, 3] += z_S * d
+                self._set_joints(np.array(self.cfg.rest_pose_rad))
+                _, q, T_BS, _, _ = self._reach(T_cmd)
+                _, T_reached = self.comply(q, T_BS, self.T_BP_nominal)
+                short = float((T_ideal[:3, 3] - T_reached[:3, 3]) @ z_S)  # > 0: shallower than ideal
+                d += short
+                if abs(short) <= self.TEACH_TOL_MM:
+                    break
+            self._taught[key] = d
+        return self._taught[key]
 
     # -- robot helpers --------------------------------------------------------------------------
     def _set_joints(self, q: np.ndarray) -> None:
@@ -343,16 +381,47 @@ class TwinWorld:
             raise UnsafeContactError(f"commanded pose {u.tolist()}: need 6 finite values [x, y, z mm, roll, pitch, "
                                      "yaw deg]")
         self.check_safety(u)  # 1. before any motion
-        c, cfg = self.client, self.cfg
+        c = self.client
         T_cmd = pose_to_matrix(u)
         T_target = T_cmd.copy()
         T_target[:3, 3] += sample_repeatability(self.perturbation, self.rng)  # 2. the robot is not perfect
+        T_target[:3, 3] += T_target[:3, 2] * self.taught_depth_mm  # the taught tool: deeper by the arm's give
+        q_approach, q_true, T_BS_true, residual, steps = self._reach(T_target)  # 3. transit, descent, settling
+        touching = [] if self.plate_body is None else [
+            cp for cp in pb.getContactPoints(self.robot, self.plate_body, physicsClientId=c) if cp[8] < 0.0
+        ]  # contact manifolds also hold points within the collision margin; only penetration counts
+        if touching:
+            raise UnsafeContactError(
+                f"pose {np.round(u, 3).tolist()}: link {touching[0][3]} of the robot touched the plate "
+                f"({-1000 * touching[0][8]:.3f} mm deep)")
+        # 4. comply, 5. capture
+        q_read = q_true  # what the encoders see
+        if self.perturbation.robot.joint_stiffness_nm_per_rad:
+            q_defl, T_BS_true = self.comply(q_true, T_BS_true)
+            if self.perturbation.robot.output_encoders:
+                q_read = q_defl
+        T_PS_true = invert(self.T_BP_actual) @ T_BS_true
+        frame = self.sensor.render(self.heightmap, T_PS_true, self.rng)
+        q_meas = q_read + self.rng.standard_normal(N_JOINTS) * self.perturbation.robot.encoder_noise_rad
+        T_BS_meas = forward_kinematics(q_meas) @ T_FLANGE_S
+        T_BS_meas[:3, 3] -= T_BS_meas[:3, 2] * self.taught_depth_mm  # reported with the taught tool length
+        # 6. retract
+        self._set_joints(q_approach)
+        return PressResult(u_commanded=u, T_BS_true=T_BS_true, T_BS_measured=T_BS_meas, T_PS_true=T_PS_true,
+                           q_measured=q_meas, frame=frame, ik_residual_mm=residual, steps=steps)
+
+    def _reach(self, T_target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, int]:
+        """Steps 2–3 of a press: IK for the approach and ``T_target``, transit, simulated descent and settling.
+
+        Returns ``(q_approach, q, T_BS, ik_residual_mm, steps)``: the joints and sensor pose the position
+        controller settled at (a few µm short of the target: the servo's steady state under gravity).
+        """
+        c, cfg = self.client, self.cfg
         T_approach = T_target.copy()
         T_approach[:3, 3] -= T_target[:3, 2] * self.contact.approach_mm  # back along z_S
         q_approach, _ = self.solve_ik(T_approach)
         q_contact, residual = self.solve_ik(T_target)
-        # 3. transit (teleport), then a simulated descent along a joint-space ramp
-        self._set_joints(q_approach)
+        self._set_joints(q_approach)  # transit (teleport), then a simulated descent along a joint-space ramp
         n = max(2, math.ceil(self.contact.approach_mm / cfg.descent_speed_mm_s / cfg.time_step_s))
         forces = JOINT_EFFORT_NM.tolist()
         steps = 0
@@ -369,34 +438,12 @@ class TwinWorld:
             states = pb.getJointStates(self.robot, range(N_JOINTS), physicsClientId=c)
             if max(abs(st[1]) for st in states) * cfg.time_step_s < cfg.settle_tolerance_rad:
                 break
-        touching = [] if self.plate_body is None else [
-            cp for cp in pb.getContactPoints(self.robot, self.plate_body, physicsClientId=c) if cp[8] < 0.0
-        ]  # contact manifolds also hold points within the collision margin; only penetration counts
-        if touching:
-            raise UnsafeContactError(
-                f"pose {np.round(u, 3).tolist()}: link {touching[0][3]} of the robot touched the plate "
-                f"({-1000 * touching[0][8]:.3f} mm deep)")
-        # 4. comply, 5. capture
-        q_true = self.joint_positions()
-        T_BS_true = self.tcp_pose()
-        q_read = q_true  # what the encoders see
-        if self.perturbation.robot.joint_stiffness_nm_per_rad:
-            q_defl, T_BS_true = self.comply(q_true, T_BS_true)
-            if self.perturbation.robot.output_encoders:
-                q_read = q_defl
-        T_PS_true = invert(self.T_BP_actual) @ T_BS_true
-        frame = self.sensor.render(self.heightmap, T_PS_true, self.rng)
-        q_meas = q_read + self.rng.standard_normal(N_JOINTS) * self.perturbation.robot.encoder_noise_rad
-        T_BS_meas = forward_kinematics(q_meas) @ T_FLANGE_S
-        # 6. retract
-        self._set_joints(q_approach)
-        return PressResult(u_commanded=u, T_BS_true=T_BS_true, T_BS_measured=T_BS_meas, T_PS_true=T_PS_true,
-                           q_measured=q_meas, frame=frame, ik_residual_mm=residual, steps=steps)
+        return q_approach, self.joint_positions(), self.tcp_pose(), residual, steps
 
     COMPLY_TOL = 0.03  # relative force mismatch at which the compliance equilibrium is accepted (3 %: ~3 µm)
     COMPLY_MAX_STEPS = 12
 
-    def comply(self, q: np.ndarray, T_BS: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def comply(self, q: np.ndarray, T_BS: np.ndarray, T_BP: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The arm's equilibrium under the gel's push: ``(deflected joints, deflected T_BS)``.
 
         ``q`` and ``T_BS`` are the rigid arm's (position control at its target). The wrench of a
@@ -407,22 +454,11 @@ class TwinWorld:
         [0, F_gel at the rigid pose], until |h| ≤ 3 % of F (the deflection then to ~3 µm). The direction
         ŵ is the rigid contact's.
         """
-        k = np.asarray(self.perturbation.robot.joint_stiffness_nm_per_rad, dtype=float)
-        T_BP_inv = invert(self.T_BP_actual)
+        T_BP_inv = invert(self.T_BP_actual if T_BP is None else T_BP)
         F0, cop = self.sensor.contact_force(self.heightmap, T_BP_inv @ T_BS)
         if F0 <= 0:
             return q, T_BS
-        f = -T_BS[:3, 2]  # the plate pushes the sensor back along −z_S (unit, B)
-        r = T_BS[:3, :3] @ np.array([cop[0], cop[1], 0.0]) / 1000.0  # lever arm (m) from the TCP
-        w_hat = np.concatenate([f, np.cross(r, f)])  # per newton: force (N), moment (N·m)
-        J = jacobian(q, T_FLANGE_S)
-        J[:3] /= 1000.0  # mm/rad → m/rad
-        dq_per_n = (J.T @ w_hat) / k  # rad per newton
-        T_fk_inv = invert(forward_kinematics(q) @ T_FLANGE_S)
-
-        def pose(F: float) -> tuple[np.ndarray, np.ndarray]:
-            qd = q + F * dq_per_n
-            return qd, T_BS @ (T_fk_inv @ forward_kinematics(qd) @ T_FLANGE_S)
+        pose = self._deflection(q, T_BS, cop)
 
         def h(F: float) -> float:
             return self.sensor.contact_force(self.heightmap, T_BP_inv @ pose(F)[1])[0] - F
@@ -451,6 +487,27 @@ class TwinWorld:
                         hlo /= 2
                     side = -1
         return pose(best)
+
+    def _deflection(self, q: np.ndarray, T_BS: np.ndarray, cop: np.ndarray):
+        """``pose(F) → (joints, T_BS)``: the arm twisted by a force F (N) along −z_S through ``cop``.
+
+        ``q``, ``T_BS``: the rigid arm's joints and sensor pose; ``cop``: the centre of pressure (S, mm);
+        the gears twist by Δq = F·K⁻¹Jᵀŵ.
+        """
+        k = np.asarray(self.perturbation.robot.joint_stiffness_nm_per_rad, dtype=float)
+        f = -T_BS[:3, 2]  # the plate pushes the sensor back along −z_S (unit, B)
+        r = T_BS[:3, :3] @ np.array([cop[0], cop[1], 0.0]) / 1000.0  # lever arm (m) from the TCP
+        w_hat = np.concatenate([f, np.cross(r, f)])  # per newton: force (N), moment (N·m)
+        J = jacobian(q, T_FLANGE_S)
+        J[:3] /= 1000.0  # mm/rad → m/rad
+        dq_per_n = (J.T @ w_hat) / k  # rad per newton
+        T_fk_inv = invert(forward_kinematics(q) @ T_FLANGE_S)
+
+        def pose(F: float) -> tuple[np.ndarray, np.ndarray]:
+            qd = q + F * dq_per_n
+            return qd, T_BS @ (T_fk_inv @ forward_kinematics(qd) @ T_FLANGE_S)
+
+        return pose
 
     def save_state(self) -> dict:
         """Snapshot of the simulator (PyBullet state), the RNG and the plate pose."""

@@ -7,6 +7,8 @@
 # earlier phenomenological skirt), baked into the values below. That was the designed plate (now the `clean`
 # profile). With the printed plate below, the same spreads give 40.5 % (scale 1.0); the sweep
 # perturbation.scale=0.5,0.6,0.7 gave 65.5 / 62.5 / 58.6 %, so scale 0.63 (docs/results.md, "The printed plate").
+# With the compliant arm below (re-taught depth), scale 0.63 / 0.72 gave single 64.2 / 60.8 % and retry 72.2 / 68.5 %
+# at 2.08 / 2.13 attempts (docs/results.md, "Sources of error"): scale 0.72.
 # Along a line the press disturbances are correlated over correlation_length_mm (twin/perturbation.py):
 # what a nominal command meets at a location — the local height and slope of a printed plate that is only
 # approximately planar, the fixture's give — is much like what it met one 12 mm step before. 48 mm (four
@@ -15,10 +17,16 @@
 # sweep 0/24/48/96 mm, and why the paper's own attempts imply ρ ≥ ½ (L ≥ 17 mm).
 name: paper
 distribution: normal
-scale: 0.63
+scale: 0.72
 placement: {height_mm: 0.036, roll_deg: 0.072, pitch_deg: 0.072, x_mm: 0.36, y_mm: 0.288, yaw_deg: 0.144}
 press: {depth_mm: 0.072, roll_deg: 0.288, pitch_deg: 0.288, x_mm: 0.288, y_mm: 0.288, correlation_length_mm: 48.0}
-robot: {repeatability_mm: 0.1, encoder_noise_rad: 2.0e-5}
+# The arm gives under the contact (twin/world.py, comply): each joint's strain-wave gear twists by tau/k, unseen by
+# the motor-side encoders. k: the low-torque torsional stiffness K1 of the Harmonic Drive CSF size that matches each
+# joint's rated torque (URDF 50/50/30/30/30/20/20 N m: sizes 20/20/17/17/17/14/14, CSF catalogue 1.3e4 / 0.81e4 /
+# 0.34e4 N m/rad; link bending and bearings left out). The operator re-teaches the depth for it (teach_depth: the
+# tool length shortened by the arm's give at an ideal contact, ~0.045 mm), as one does when setting up a real arm.
+robot: {repeatability_mm: 0.1, encoder_noise_rad: 2.0e-5, joint_stiffness_nm_per_rad: [13000, 13000, 8100, 8100, 8100,
+        3400, 3400], output_encoders: false, teach_depth: true}
 # The plate as printed (twin/fabrication.py; sources in its docstring): FDM-printed PLA, as the paper's plates.
 # dot height sigma 0.04 mm (layer quantisation, L/sqrt(12) = 0.029-0.058 mm for 0.1-0.2 mm layers), diameter
 # sigma 0.05 mm (desktop FDM small features +-0.1-0.2 mm), position sigma 0.03 mm (+-0.05 mm xy accuracy), top-layer

@@ -458,7 +458,18 @@ class TwinWorld:
         F0, cop = self.sensor.contact_force(self.heightmap, T_BP_inv @ T_BS)
         if F0 <= 0:
             return q, T_BS
-        pose = self._deflection(q, T_BS, cop)
+        k = np.asarray(self.perturbation.robot.joint_stiffness_nm_per_rad, dtype=float)
+        f = -T_BS[:3, 2]  # the plate pushes the sensor back along −z_S (unit, B)
+        r = T_BS[:3, :3] @ np.array([cop[0], cop[1], 0.0]) / 1000.0  # lever arm (m) from the TCP
+        w_hat = np.concatenate([f, np.cross(r, f)])  # per newton: force (N), moment (N·m)
+        J = jacobian(q, T_FLANGE_S)
+        J[:3] /= 1000.0  # mm/rad → m/rad
+        dq_per_n = (J.T @ w_hat) / k  # rad per newton
+        T_fk_inv = invert(forward_kinematics(q) @ T_FLANGE_S)
+
+        def pose(F: float) -> tuple[np.ndarray, np.ndarray]:
+            qd = q + F * dq_per_n
+            return qd, T_BS @ (T_fk_inv @ forward_kinematics(qd) @ T_FLANGE_S)
 
         def h(F: float) -> float:
             return self.sensor.contact_force(self.heightmap, T_BP_inv @ pose(F)[1])[0] - F
@@ -487,27 +498,6 @@ class TwinWorld:
                         hlo /= 2
                     side = -1
         return pose(best)
-
-    def _deflection(self, q: np.ndarray, T_BS: np.ndarray, cop: np.ndarray):
-        """``pose(F) → (joints, T_BS)``: the arm twisted by a force F (N) along −z_S through ``cop``.
-
-        ``q``, ``T_BS``: the rigid arm's joints and sensor pose; ``cop``: the centre of pressure (S, mm);
-        the gears twist by Δq = F·K⁻¹Jᵀŵ.
-        """
-        k = np.asarray(self.perturbation.robot.joint_stiffness_nm_per_rad, dtype=float)
-        f = -T_BS[:3, 2]  # the plate pushes the sensor back along −z_S (unit, B)
-        r = T_BS[:3, :3] @ np.array([cop[0], cop[1], 0.0]) / 1000.0  # lever arm (m) from the TCP
-        w_hat = np.concatenate([f, np.cross(r, f)])  # per newton: force (N), moment (N·m)
-        J = jacobian(q, T_FLANGE_S)
-        J[:3] /= 1000.0  # mm/rad → m/rad
-        dq_per_n = (J.T @ w_hat) / k  # rad per newton
-        T_fk_inv = invert(forward_kinematics(q) @ T_FLANGE_S)
-
-        def pose(F: float) -> tuple[np.ndarray, np.ndarray]:
-            qd = q + F * dq_per_n
-            return qd, T_BS @ (T_fk_inv @ forward_kinematics(qd) @ T_FLANGE_S)
-
-        return pose
 
     def save_state(self) -> dict:
         """Snapshot of the simulator (PyBullet state), the RNG and the plate pose."""

@@ -3,7 +3,10 @@
 Training at the CPU profile's input size (224 × 128) and at 700 × 400; the closed-loop latency
 is preprocessing plus one forward pass of one image.
 
-    .venv/bin/python -m benchmarks.learn [--steps 5]
+    .venv/bin/python -m benchmarks.learn [--steps 5] [--compile]
+
+``--compile`` adds the CPU profile's step (224 × 128, channels-last) eager against ``torch.compile``
+(inductor), side by side in alternating pairs, and the first compiled call's cost (compilation).
 
 Random images and targets (the cost does not depend on the content); batch 16 as in the paper;
 CUDA when available, else the CPU with all its cores.
@@ -25,7 +28,8 @@ from learn.model import MultiHeadPolicy
 
 
 def train_rate(size: tuple[int, int], steps: int, device: torch.device, batch: int = 16,
-               channels_last: bool = False) -> float:
+               channels_last: bool = False, compiled: bool = False, first_call: list | None = None) -> float:
+    """Training images/s over ``steps`` steps after a warm-up step (whose seconds go to ``first_call``)."""
     model = MultiHeadPolicy(5).to(device)
     w, h = size
     img = torch.rand(batch, 1, h, w, device=device)
@@ -33,15 +37,19 @@ def train_rate(size: tuple[int, int], steps: int, device: torch.device, batch: i
         model = model.to(memory_format=torch.channels_last)
         img = img.contiguous(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4, weight_decay=1e-4)
+    forward = torch.compile(model) if compiled else model
     q = (torch.rand(batch, device=device) > 0.5).float()
     du = torch.randn(batch, 5, device=device)
     s = torch.ones(5, device=device)
+    t_first = time.perf_counter()
     for i in range(steps + 1):
         if i == 1:
             if device.type == "cuda":
                 torch.cuda.synchronize()
             t0 = time.perf_counter()
-        ql, pred = model(img)
+            if first_call is not None:
+                first_call.append(round(t0 - t_first, 2))
+        ql, pred = forward(img)
         loss, _, _ = multi_head_loss(ql, pred, q, du, s)
         opt.zero_grad()
         loss.backward()
@@ -81,6 +89,7 @@ def closed_loop_latency(size: tuple[int, int], device: torch.device, reps: int =
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5)
+    parser.add_argument("--compile", action="store_true", help="also time torch.compile against eager")
     args = parser.parse_args()
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     cpu_size, full = (224, 128), (700, 400)
@@ -99,6 +108,12 @@ def main() -> None:
         "closed_loop_batch1_ms": {"224x128": round(closed_loop_latency(cpu_size, device), 3),
                                   "700x400": round(closed_loop_latency(full, device), 3)},
     }
+    if args.compile:
+        first: list = []
+        result["train_224x128_channels_last_eager_vs_compiled"] = [
+            [round(train_rate(cpu_size, args.steps, device, channels_last=True, compiled=c,
+                              first_call=first if c else None), 2) for c in (False, True)] for _ in range(2)]
+        result["compiled_first_call_s"] = first  # compilation (the first pair), then the cache's cost
     print(json.dumps(result, indent=1))
 
 

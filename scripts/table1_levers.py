@@ -1,0 +1,252 @@
+"""Levers towards the paper's Table I on a CPU, measured on one dataset's own test split (issue 16).
+
+    .venv/bin/python scripts/table1_levers.py ceiling outputs/pipeline/collect/dataset
+    .venv/bin/python scripts/table1_levers.py diagnose outputs/pipeline/collect/dataset \
+        --policy outputs/pipeline/train/policy.pt
+    .venv/bin/python scripts/table1_levers.py train outputs/pipeline/collect/dataset [--variant dense|binary]
+        [--size 224 128] [--epochs 6] [--lr 2e-4] [--weight 1.0]
+
+``ceiling``: how much of the quality label an input size keeps. Each test image is resampled to the size
+(INTER_AREA) and back to 700 × 400 (bilinear) and re-inspected with the true pose and the plate's dots —
+what a classifier that knew where the dots are could read at that size.
+
+``diagnose``: a trained checkpoint's quality head on the training and the test split — ROC AUC (does
+it fit what it was trained on?), false acceptances and rejections at τq = 0.8, and which defects the
+images it wrongly accepts carry.
+
+``train``: the CPU profile's recipe (:mod:`learn.train`: group-balanced batches of 16, mirror augmentation,
+AdamW with a cosine schedule, the lowest validation joint loss kept, seed 0), scored with
+:func:`learn.metrics.table1` on the test split, with one variant:
+
+* ``baseline``: the paper's two heads;
+* ``dense``: plus a training-only head on layer 3 (stride 16) that predicts the inspector's verdict on every
+  ground-truth dot in the window, as a map (one channel per status: ok, missing, incomplete, merged,
+  deformed, not judged; one for spurious blobs; each the share of a 16 × 16-pixel block that the status's
+  dots cover), BCE weighted by ``--weight`` — privileged: the deployed policy never has it;
+* ``binary``: a second input channel, the share of each input pixel's source pixels above the inspector's
+  and the reconstruction's threshold 156 (image-only: the same preprocessing could run on the robot).
+
+Prints one JSON line. Results: docs/results.md, "Levers measured towards the paper's Table I".
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import torch
+import torch.nn.functional as F  # noqa: N812 - the usual alias
+from torch import nn
+
+from expert.dataset import DATA_FILE, DEFECT_NAMES, BrailleDataset, decode_images
+from learn.data import GroupBalancedSampler, TactileDataset, flip_batch
+from learn.loss import multi_head_loss
+from learn.metrics import table1
+from learn.model import MultiHeadPolicy
+from learn.train import normaliser, predict
+from plates.io import plate_from_dict
+from twin.inspector import Inspector
+
+STATUSES = ("ok", "missing", "incomplete", "merged", "deformed", "not_judged", "spurious")
+COMPONENTS = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"]
+THRESHOLD = 156
+
+
+def _split_rows(ds: BrailleDataset, split: str):
+    t = ds.frames.filter(pa.array(np.array(ds.frames.column("split").to_pylist()) == split))
+    return (decode_images(t, str(ds.root / DATA_FILE)), np.array(t.column("sim.T_PS").to_pylist()).reshape(-1, 4, 4),
+            t.column("line").to_pylist(), t.column("plate_id").to_pylist(),
+            np.array(t.column("quality").to_pylist()) > 0.5)
+
+
+def _plates(ds: BrailleDataset) -> dict:
+    prov = json.loads((ds.root / "meta" / "provenance.json").read_text())
+    return {k: plate_from_dict(v) for k, v in prov["plates"].items()}
+
+
+def ceiling(path: str) -> dict:
+    """The inspector's agreement with q* on test images resampled to each input size and back."""
+    ds = BrailleDataset(path)
+    plates, insp = _plates(ds), Inspector()
+    imgs, T, lines, pids, q = _split_rows(ds, "test")
+    out = {}
+    for w, h in [(700, 400), (448, 256), (350, 200), (224, 128), (160, 96)]:
+        ok = [insp.inspect(im if w == 700 else cv2.resize(cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA),
+                                                          (700, 400), interpolation=cv2.INTER_LINEAR),
+                           plates[pids[i]], T[i], lines[i]).acceptable for i, im in enumerate(imgs)]
+        ok = np.array(ok)
+        tp, fp, fn = int((ok & q).sum()), int((ok & ~q).sum()), int((~ok & q).sum())
+        out[f"{w}x{h}"] = {"agree_pct": round(100 * float((ok == q).mean()), 1),
+                           "f1": round(200 * tp / (2 * tp + fp + fn), 1), "false_acceptances": fp,
+                           "false_rejections": fn}
+    return {"test_images": len(q), "inspector_on_resampled": out}
+
+
+def _auc(y: np.ndarray, score: np.ndarray) -> float:
+    pos, neg = score[y], score[~y]
+    return float((pos[:, None] > neg[None, :]).mean() + 0.5 * (pos[:, None] == neg[None, :]).mean())
+
+
+def diagnose(path: str, policy: str) -> dict:
+    """The checkpoint's quality head on the train and test splits (module docstring)."""
+    from learn import checkpoint
+    from learn.model import deployed_state
+
+    ck = checkpoint.load(policy)
+    model = MultiHeadPolicy(len(ck["components"]), pretrained=None)
+    model.load_state_dict(deployed_state(ck["model"]))
+    ds = BrailleDataset(path)
+    out = {}
+    for split in ("train", "test"):
+        arrays = ds.split(split)
+        q_hat, _ = predict(model, TactileDataset(arrays, list(ck["components"]), tuple(ck["input_size"])),
+                           np.asarray(ck["s"], np.float32), "cpu")
+        y, accepted = arrays.quality > 0.5, q_hat >= 0.8
+        wrong = accepted & ~y
+        only = (arrays.defects > 0).sum(1) == 1
+        out[split] = {"images": len(y), "roc_auc": round(_auc(y, q_hat), 4), "false_acceptances": int(wrong.sum()),
+                      "false_rejections": int((~accepted & y).sum()),
+                      "rejected_by_defect": {n: {"rejected": int((~y & (arrays.defects[:, k] > 0)).sum()),
+                                                 "only_this": int((~y & only & (arrays.defects[:, k] > 0)).sum()),
+                                                 "accepted_by_policy": int((wrong & (arrays.defects[:, k] > 0)).sum()),
+                                                 "only_this_accepted": int((wrong & only
+                                                                            & (arrays.defects[:, k] > 0)).sum())}
+                                             for k, n in enumerate(DEFECT_NAMES)}}
+    return out
+
+
+def dense_targets(ds: BrailleDataset, split: str, size: tuple[int, int]) -> torch.Tensor:
+    """(N, 7, h/16, w/16): the share of each 16 × 16 block of the input covered by dots of each status."""
+    plates, insp = _plates(ds), Inspector()
+    imgs, T, lines, pids, _q = _split_rows(ds, split)
+    w, h = size
+    sx, sy = w / insp.W, h / insp.H
+    out = np.zeros((len(imgs), len(STATUSES), h // 16, w // 16), np.float32)
+    for i, im in enumerate(imgs):
+        plate = plates[pids[i]]
+        ins = insp.inspect(im, plate, T[i], lines[i])
+        canvas = np.zeros((len(STATUSES), h, w), np.uint8)
+        r = plate.geometry.dot_radius_mm
+        axes = (round(r / insp.px * sx * 16), round(r / insp.py * sy * 16))
+        for d in ins.dots:
+            if d.visibility != "outside":
+                c = STATUSES.index(d.status if d.status in STATUSES else "not_judged")
+                cv2.ellipse(canvas[c], (round(d.u * sx * 16), round(d.v * sy * 16)), axes, 0, 0, 360, 1, -1, shift=4)
+        for u, v, area in ins.spurious_blobs:
+            cv2.circle(canvas[-1], (round(u * sx * 16), round(v * sy * 16)),
+                       max(1, round(math.sqrt(area / math.pi) * sx * 16)), 1, -1, shift=4)
+        out[i] = canvas.reshape(len(STATUSES), h // 16, 16, w // 16, 16).mean(axis=(2, 4))
+    return torch.from_numpy(out)
+
+
+class DensePolicy(MultiHeadPolicy):
+    """The policy plus a training-only dense head on layer 3 (``forward`` is the deployed policy's)."""
+
+    def __init__(self, in_channels: int):
+        super().__init__(len(COMPONENTS), in_channels=in_channels, pretrained=None)
+        self.dense = nn.Sequential(nn.Conv2d(256, 64, 3, padding=1), nn.ReLU(inplace=True),
+                                   nn.Conv2d(64, len(STATUSES), 1))
+
+    def forward_dense(self, x: torch.Tensor):
+        """Quality logits, normalised corrections and the dense head's logits (B, 7, h/16, w/16)."""
+        t = self.trunk
+        x3 = t.layer3(t.layer2(t.layer1(t.maxpool(t.relu(t.bn1(t.conv1(x)))))))
+        f = torch.flatten(t.avgpool(t.layer4(x3)), 1)
+        return self.quality(f).squeeze(-1), self.correction(f), self.dense(x3)
+
+
+def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, lr: float, weight: float) -> dict:
+    """Train one variant with the CPU profile's recipe and score it on the test split (module docstring)."""
+    t0 = time.perf_counter()
+    torch.manual_seed(0)
+    ds = BrailleDataset(path)
+    data = {s: TactileDataset(ds.split(s), COMPONENTS, size) for s in ("train", "validation", "test")}
+    if variant == "binary":
+        for s, d in data.items():
+            b = np.stack([cv2.resize((im > THRESHOLD).astype(np.float32), size, interpolation=cv2.INTER_AREA)
+                          for im in ds.split(s).images])[:, None]
+            d.images = torch.cat([d.images, torch.from_numpy(b)], 1)
+    targets = dense_targets(ds, "train", size) if variant == "dense" else None
+    model = DensePolicy(2 if variant == "binary" else 1).to(memory_format=torch.channels_last)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
+    s_np = normaliser(ds, COMPONENTS)
+    s = torch.from_numpy(s_np)
+    tr, val = data["train"], data["validation"]
+    sampler = GroupBalancedSampler(tr.quality.numpy(), tr.groups, 16, 0)
+    flips = torch.Generator().manual_seed(0)
+    best, best_state, best_epoch = math.inf, None, 0
+    for epoch in range(epochs):
+        model.train()
+        sampler.set_epoch(epoch)
+        batches = list(sampler)
+        for b, idx in enumerate(batches):
+            for group in opt.param_groups:
+                group["lr"] = lr * 0.5 * (1 + math.cos(math.pi * (epoch + b / len(batches)) / epochs))
+            img, q, du = tr[idx]
+            same = torch.Generator()
+            same.set_state(flips.get_state())
+            img, du = flip_batch(img, du, COMPONENTS, flips)
+            q_logit, pred, dense = model.forward_dense(img.contiguous(memory_format=torch.channels_last))
+            loss = multi_head_loss(q_logit, pred, q, du, s)[0]
+            if targets is not None:  # the maps mirrored with their images: the same draws as flip_batch's
+                tgt = targets[idx].clone()
+                for dim in (-1, -2):
+                    pick = torch.rand(len(tgt), generator=same) < 0.5
+                    if pick.any():
+                        tgt[pick] = tgt[pick].flip(dim)
+                loss = loss + weight * F.binary_cross_entropy_with_logits(dense, tgt)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        model.eval()
+        total = 0.0
+        with torch.no_grad():
+            for a in range(0, len(val), 32):
+                idx = list(range(a, min(a + 32, len(val))))
+                img, q, du = val[idx]
+                q_logit, pred = model(img.contiguous(memory_format=torch.channels_last))
+                total += float(multi_head_loss(q_logit, pred, q, du, s)[0]) * len(idx)
+        if total / len(val) < best:
+            best, best_epoch = total / len(val), epoch + 1
+            best_state = {k: v.clone() for k, v in model.state_dict().items()}
+    model.load_state_dict(best_state)
+    test = data["test"]
+    q_hat, du_hat = predict(model, test, s_np, "cpu")
+    r = table1(q_hat, test.quality.numpy(), du_hat, test.action.numpy(), COMPONENTS, 0.8)
+    return {"variant": variant, "size": list(size), "epochs": epochs, "lr": lr, "weight": weight,
+            "best_epoch": best_epoch, "train_images": len(tr), "quality_f1": r["quality_f1"],
+            "quality_error": r["quality_error"], "roc_auc": r["quality_pr"]["roc_auc"], "pos_mae_mm": r["pos_mae_mm"],
+            "roll_mae_deg": r["roll_mae_deg"], "pitch_mae_deg": r["pitch_mae_deg"], "mean_r2": r["mean_r2"],
+            "seconds": round(time.perf_counter() - t0)}
+
+
+def main() -> None:
+    """Command line (module docstring)."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("what", choices=["ceiling", "diagnose", "train"])
+    p.add_argument("dataset")
+    p.add_argument("--variant", choices=["baseline", "dense", "binary"], default="baseline")
+    p.add_argument("--size", type=int, nargs=2, default=[224, 128])
+    p.add_argument("--epochs", type=int, default=6)
+    p.add_argument("--lr", type=float, default=2e-4)
+    p.add_argument("--weight", type=float, default=1.0)
+    p.add_argument("--policy", default="outputs/pipeline/train/policy.pt", help="diagnose: the checkpoint")
+    a = p.parse_args()
+    if a.size[0] % 16 or a.size[1] % 16:
+        raise SystemExit(f"--size {a.size}: both must be multiples of 16 (the dense head's blocks)")
+    if a.what == "ceiling":
+        result = ceiling(a.dataset)
+    elif a.what == "diagnose":
+        result = diagnose(a.dataset, a.policy)
+    else:
+        result = train_variant(a.dataset, a.variant, tuple(a.size), a.epochs, a.lr, a.weight)
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,52 @@
+"""scripts/table1_levers.py: the dense privileged maps paint the inspector's verdicts where its dots are."""
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from expert.dataset import BrailleDataset
+from plates.io import plate_from_dict
+from twin.inspector import Inspector
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "table1_levers.py"
+
+
+@pytest.fixture(scope="module")
+def levers():
+    spec = importlib.util.spec_from_file_location("table1_levers", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_dense_targets_are_the_inspectors_verdicts(levers, quick_dataset):
+    root, _ = quick_dataset
+    ds = BrailleDataset(root / "dataset")
+    size = (224, 128)
+    maps = levers.dense_targets(ds, "train", size).numpy()
+    imgs, T, lines, pids, q = levers._split_rows(ds, "train")
+    assert maps.shape == (len(imgs), len(levers.STATUSES), 128 // 16, 224 // 16)
+    assert maps.min() >= 0 and maps.max() <= 1
+    plates = {k: plate_from_dict(v) for k, v in __import__("json").loads(
+        (root / "dataset" / "meta" / "provenance.json").read_text())["plates"].items()}
+    insp = Inspector()
+    defect_channels = [levers.STATUSES.index(s) for s in ("missing", "incomplete", "merged", "deformed", "spurious")]
+    ok = levers.STATUSES.index("ok")
+    seen_defect = False
+    for i in range(len(imgs)):
+        ins = insp.inspect(imgs[i], plates[pids[i]], T[i], lines[i])
+        image_defects = any(ins.counts.values())
+        # a frame's defect channels carry mass exactly when the inspector finds a defect in its image
+        assert (maps[i, defect_channels].sum() > 0) == image_defects, i
+        seen_defect |= image_defects
+        if q[i]:  # accepted frames have no defect of any kind
+            assert maps[i, defect_channels].sum() == 0
+        # the ok channel holds the ok dots' discs: n · π·rx·ry input pixels (16 × 16 per block)
+        n_ok = sum(d.status == "ok" for d in ins.dots)
+        r = plates[pids[i]].geometry.dot_radius_mm
+        disc = math.pi * (r / insp.px * size[0] / 700) * (r / insp.py * size[1] / 400)
+        np.testing.assert_allclose(maps[i, ok].sum() * 256, n_ok * disc, rtol=0.15, atol=1.0)
+    assert seen_defect and q.any()  # both kinds of frame were checked

@@ -46,7 +46,7 @@ from torch import nn
 from expert.dataset import DATA_FILE, DEFECT_NAMES, BrailleDataset, decode_images
 from learn.data import GroupBalancedSampler, TactileDataset, flip_batch
 from learn.loss import multi_head_loss
-from learn.metrics import table1
+from learn.metrics import precision_recall, table1
 from learn.model import MultiHeadPolicy
 from learn.train import normaliser, predict
 from plates.io import plate_from_dict
@@ -87,11 +87,6 @@ def ceiling(path: str) -> dict:
     return {"test_images": len(q), "inspector_on_resampled": out}
 
 
-def _auc(y: np.ndarray, score: np.ndarray) -> float:
-    pos, neg = score[y], score[~y]
-    return float((pos[:, None] > neg[None, :]).mean() + 0.5 * (pos[:, None] == neg[None, :]).mean())
-
-
 def diagnose(path: str, policy: str) -> dict:
     """The checkpoint's quality head on the train and test splits (module docstring)."""
     from learn import checkpoint
@@ -109,8 +104,8 @@ def diagnose(path: str, policy: str) -> dict:
         y, accepted = arrays.quality > 0.5, q_hat >= 0.8
         wrong = accepted & ~y
         only = (arrays.defects > 0).sum(1) == 1
-        out[split] = {"images": len(y), "roc_auc": round(_auc(y, q_hat), 4), "false_acceptances": int(wrong.sum()),
-                      "false_rejections": int((~accepted & y).sum()),
+        out[split] = {"images": len(y), "roc_auc": precision_recall(q_hat, y)["roc_auc"],
+                      "false_acceptances": int(wrong.sum()), "false_rejections": int((~accepted & y).sum()),
                       "rejected_by_defect": {n: {"rejected": int((~y & (arrays.defects[:, k] > 0)).sum()),
                                                  "only_this": int((~y & only & (arrays.defects[:, k] > 0)).sum()),
                                                  "accepted_by_policy": int((wrong & (arrays.defects[:, k] > 0)).sum()),
@@ -165,11 +160,12 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
     t0 = time.perf_counter()
     torch.manual_seed(0)
     ds = BrailleDataset(path)
-    data = {s: TactileDataset(ds.split(s), COMPONENTS, size) for s in ("train", "validation", "test")}
+    arrays = {s: ds.split(s) for s in ("train", "validation", "test")}
+    data = {s: TactileDataset(a, COMPONENTS, size) for s, a in arrays.items()}
     if variant == "binary":
         for s, d in data.items():
             b = np.stack([cv2.resize((im > THRESHOLD).astype(np.float32), size, interpolation=cv2.INTER_AREA)
-                          for im in ds.split(s).images])[:, None]
+                          for im in arrays[s].images])[:, None]
             d.images = torch.cat([d.images, torch.from_numpy(b)], 1)
     targets = dense_targets(ds, "train", size) if variant == "dense" else None
     model = DensePolicy(2 if variant == "binary" else 1).to(memory_format=torch.channels_last)

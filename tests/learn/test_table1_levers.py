@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from expert.dataset import BrailleDataset
-from plates.io import plate_from_dict
 from twin.inspector import Inspector
 
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "table1_levers.py"
@@ -30,8 +29,7 @@ def test_dense_targets_are_the_inspectors_verdicts(levers, quick_dataset):
     imgs, T, lines, pids, q = levers._split_rows(ds, "train")
     assert maps.shape == (len(imgs), len(levers.STATUSES), 128 // 16, 224 // 16)
     assert maps.min() >= 0 and maps.max() <= 1
-    plates = {k: plate_from_dict(v) for k, v in __import__("json").loads(
-        (root / "dataset" / "meta" / "provenance.json").read_text())["plates"].items()}
+    plates = levers._plates(ds)
     insp = Inspector()
     defect_channels = [levers.STATUSES.index(s) for s in ("missing", "incomplete", "merged", "deformed", "spurious")]
     ok = levers.STATUSES.index("ok")

@@ -39,12 +39,52 @@ def decoding_metrics(results: Sequence[LineScore], method: str) -> dict:
     return text_scores((lr.language, lr.texts[method], lr.truth_text, lr.uncertain.get(method)) for lr in results)
 
 
-def strategy_metrics(results: Sequence[LineScore | LineResult], method: str = "noisy_channel") -> dict:
+def first_press_share_bound(attempts_per_location: float, t_max: int) -> float | None:
+    """The largest share (%) of locations that can have been accepted at their first press.
+
+    A location stops after 1..``t_max`` presses, so ``attempts = Σ_t t·n_t`` with ``Σ_t n_t = 1``;
+    the first-press share ``n_1`` is largest when every other location takes all ``t_max`` presses:
+    ``n_1 ≤ (t_max − attempts) / (t_max − 1)``. For a strategy that never changes its commands
+    (``retry``), the first presses are ``single``'s, so this bounds how many of those its quality head
+    accepted — a number the paper does not report, read off the attempts it does.
+    """
+    if t_max <= 1:
+        return None
+    return round(100.0 * max(0.0, min(1.0, (t_max - attempts_per_location) / (t_max - 1))), 2)
+
+
+def press_metrics(results: Sequence[LineScore], t_max: int) -> dict:
+    """How a strategy spent its presses and how its quality head judged the kept images.
+
+    ``stopped_at_press``: % of locations that stopped after t presses (t = 1..``t_max``), and
+    ``accepted_at_press``: % accepted at press t (q̂ ≥ τq there; the rest kept their best-scoring
+    press). ``head_on_kept``: the quality head's verdict (accepted or not) against the inspector's
+    (acceptable or not) on the kept images — for ``single`` these are the first presses, so its
+    ``false_rejection`` (% of acceptable kept images the head rejected) and ``false_acceptance`` (% of
+    accepted ones that are defective) are the head's online error on the world's own presses.
+    """
+    att = np.array([a for lr in results for a in lr.attempts], int)
+    acc = np.array([a for lr in results for a in lr.accepted], bool)
+    ok = np.array([a for lr in results for a in lr.acceptable], bool)
+    n = len(att)
+    counts = {"accepted_acceptable": int(np.sum(acc & ok)), "accepted_defective": int(np.sum(acc & ~ok)),
+              "rejected_acceptable": int(np.sum(~acc & ok)), "rejected_defective": int(np.sum(~acc & ~ok))}
+    return {
+        "stopped_at_press": {str(t): pct(int(np.sum(att == t)), n) for t in range(1, t_max + 1)},
+        "accepted_at_press": {str(t): pct(int(np.sum((att == t) & acc)), n) for t in range(1, t_max + 1)},
+        "not_accepted": pct(int(np.sum(~acc)), n),
+        "head_on_kept": {**counts, "false_rejection": pct(counts["rejected_acceptable"], int(ok.sum())),
+                         "false_acceptance": pct(counts["accepted_defective"], int(acc.sum()))},
+    }
+
+
+def strategy_metrics(results: Sequence[LineScore | LineResult], method: str = "noisy_channel", t_max: int = 3) -> dict:
     """Table II numbers of one strategy, from its lines' scores (or results).
 
     ``line_accuracy`` is the paper's: lines whose text, decoded by ``method`` (the back-translation
     where that decoder did not run), equals the plate's; ``cell_exact`` counts lines whose cells are
-    all right, the stricter measure this project reported before.
+    all right, the stricter measure this project reported before. ``presses``: :func:`press_metrics`
+    (``t_max``: the run's ``read.t_max``).
     """
     results = [lr.score() if isinstance(lr, LineResult) else lr for lr in results]
     n_retained = sum(len(lr.attempts) for lr in results)
@@ -68,6 +108,7 @@ def strategy_metrics(results: Sequence[LineScore | LineResult], method: str = "n
         "n_locations": n_retained,
         "n_lines": len(results),
         "accepted_locations": sum(sum(lr.accepted) for lr in results),
+        "presses": press_metrics(results, t_max),
     }
 
 
@@ -106,6 +147,22 @@ def table2_markdown(table: dict) -> str:
                 cells.append("—" if not x else f"{trio(x['line_accuracy'])} · CER {f(x['cer']['all'])}"
                              + (f" · {x['uncertain_lines']} uncertain" if x["uncertain_lines"] else ""))
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    if all("presses" in m for m in table["strategies"].values()) and table["strategies"]:
+        t_max = len(first["presses"]["stopped_at_press"])
+        lines += ["", "Presses per location, and the quality head's verdict (q̂ ≥ τq) against the inspector's on the "
+                  f"kept images (for single: the first presses). The paper reports only attempts; with at most {t_max} "
+                  "presses they bound its first-press acceptance: ≤ (T_max − attempts) / (T_max − 1).", "",
+                  "| strategy | source | accepted at press " + " / ".join(map(str, range(1, t_max + 1)))
+                  + " % | not accepted % | head: false rejections % of acceptable kept | false acceptances % of "
+                  "accepted |", "|---|---|---|---|---|---|"]
+        for name, m in table["strategies"].items():
+            p = m["presses"]
+            h = p["head_on_kept"]
+            lines.append(f"| {name} | braille-twin | {' / '.join(f(v) for v in p['accepted_at_press'].values())} | "
+                         f"{f(p['not_accepted'])} | {f(h['false_rejection'])} | {f(h['false_acceptance'])} |")
+            if name in PAPER_TABLE2 and PAPER_TABLE2[name]["attempts_per_location"] > 1:
+                bound = first_press_share_bound(PAPER_TABLE2[name]["attempts_per_location"], t_max)
+                lines.append(f"| {name} | paper | ≤ {f(bound)}" + " / —" * (t_max - 1) + " | — | — | — |")
     return "\n".join(lines) + "\n"
 
 

@@ -279,7 +279,7 @@ def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
             for sc in scores:
                 d = llm.decode_line(sc.read, sc.table)
                 sc.texts["llm"], sc.uncertain["llm"] = d.text, d.uncertain
-        m = strategy_metrics(scores, cfg.decode.method)
+        m = strategy_metrics(scores, cfg.decode.method, cfg.read.t_max)
         table["strategies"][strategy] = m
         table.setdefault("lines", {})[strategy] = [
             {"plate": sc.plate_id, "line": sc.line, "truth": sc.truth_text, **sc.texts,

@@ -323,3 +323,28 @@ def test_a_reading_run_does_not_depend_on_its_worker_processes(tmp_path):
                               text=True)
         assert proc.returncode == 0, proc.stderr[-500:]
     assert not (tmp_path / "read2" / ".parts").exists()
+
+
+def test_press_metrics_count_presses_and_the_heads_verdicts_and_the_papers_attempts_bound_its_first_presses():
+    from learn.closed_loop.reconstruction import LineScore
+    from learn.closed_loop.report import first_press_share_bound, press_metrics, table2_markdown
+
+    def line(att, acc, ok):
+        return LineScore("p", "en", 0, [1], [1], {}, "a", ok, acc, att)
+
+    lines = [line([1, 1, 2], [True, True, True], [True, False, True]), line([3, 3], [False, True], [True, False])]
+    p = press_metrics(lines, 3)
+    assert p["stopped_at_press"] == {"1": 40.0, "2": 20.0, "3": 40.0}
+    assert p["accepted_at_press"] == {"1": 40.0, "2": 20.0, "3": 20.0} and p["not_accepted"] == 20.0
+    h = p["head_on_kept"]
+    assert (h["accepted_acceptable"], h["accepted_defective"], h["rejected_acceptable"], h["rejected_defective"]) \
+        == (2, 2, 1, 0)
+    assert h["false_rejection"] == 33.33 and h["false_acceptance"] == 50.0
+    # attempts 2.0 over these locations: at most 50 % can have been accepted at the first press (here 40 %)
+    assert first_press_share_bound(2.0, 3) == 50.0 >= p["accepted_at_press"]["1"]
+    # the bound is attained when every other location takes all presses: 32 % at one press, 68 % at three
+    assert first_press_share_bound(0.32 * 1 + 0.68 * 3, 3) == 32.0
+    assert first_press_share_bound(1.0, 3) == 100.0 and first_press_share_bound(1.0, 1) is None
+    m = strategy_metrics(lines, t_max=3)
+    md = table2_markdown({"strategies": {"retry": m}})
+    assert "| retry | paper | ≤ 32.0 / — / — |" in md and "| retry | braille-twin | 40.0 / 20.0 / 20.0 | 20.0 |" in md

@@ -12,7 +12,8 @@ what a classifier that knew where the dots are could read at that size.
 
 ``diagnose``: a trained checkpoint's quality head on the training and the test split — ROC AUC (does
 it fit what it was trained on?), false acceptances and rejections at τq = 0.8, and which defects the
-images it wrongly accepts carry.
+images it wrongly accepts carry — and its Table I (:func:`learn.metrics.table1`) on each split, so a
+checkpoint trained on another dataset can be scored on this one's test plates.
 
 ``train``: the CPU profile's recipe (:mod:`learn.train`: group-balanced batches of 16, mirror augmentation,
 AdamW with a cosine schedule, the lowest validation joint loss kept, seed 0), scored with
@@ -99,12 +100,14 @@ def diagnose(path: str, policy: str) -> dict:
     out = {}
     for split in ("train", "test"):
         arrays = ds.split(split)
-        q_hat, _ = predict(model, TactileDataset(arrays, list(ck["components"]), tuple(ck["input_size"])),
-                           np.asarray(ck["s"], np.float32), "cpu")
+        data = TactileDataset(arrays, list(ck["components"]), tuple(ck["input_size"]))
+        q_hat, du_hat = predict(model, data, np.asarray(ck["s"], np.float32), "cpu")
         y, accepted = arrays.quality > 0.5, q_hat >= 0.8
         wrong = accepted & ~y
         only = (arrays.defects > 0).sum(1) == 1
         out[split] = {"images": len(y), "roc_auc": precision_recall(q_hat, y)["roc_auc"],
+                      "table1": table1(q_hat, data.quality.numpy(), du_hat, data.action.numpy(),
+                                       list(ck["components"]), 0.8),
                       "false_acceptances": int(wrong.sum()), "false_rejections": int((~accepted & y).sum()),
                       "rejected_by_defect": {n: {"rejected": int((~y & (arrays.defects[:, k] > 0)).sum()),
                                                  "only_this": int((~y & only & (arrays.defects[:, k] > 0)).sum()),

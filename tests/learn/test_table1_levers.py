@@ -48,3 +48,31 @@ def test_dense_targets_are_the_inspectors_verdicts(levers, quick_dataset):
         disc = math.pi * (r / insp.px * size[0] / 700) * (r / insp.py * size[1] / 400)
         np.testing.assert_allclose(maps[i, ok].sum() * 256, n_ok * disc, rtol=0.15, atol=1.0)
     assert seen_defect and q.any()  # both kinds of frame were checked
+
+
+def test_diagnose_scores_a_checkpoint_on_a_datasets_splits(levers, quick_dataset, tmp_path):
+    import torch
+
+    from learn import checkpoint
+    from learn.data import TactileDataset
+    from learn.model import MultiHeadPolicy
+
+    root, _ = quick_dataset
+    torch.manual_seed(0)
+    comps = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"]
+    s = [0.3, 0.2, 0.05, 0.2, 0.2]
+    model = MultiHeadPolicy(5, pretrained=None)
+    checkpoint.save(tmp_path / "p.pt", {"components": comps, "input_size": [224, 128], "s": s,
+                                        "model": model.state_dict()})
+    out = levers.diagnose(str(root / "dataset"), str(tmp_path / "p.pt"))
+    test = BrailleDataset(root / "dataset").split("test")
+    t1 = out["test"]["table1"]
+    assert out["test"]["images"] == t1["n_test_images"] == len(test.quality)
+    # the position MAE is in mm over the rejected frames: Δû = network output × s against the expert's Δu*
+    model.eval()
+    with torch.no_grad():
+        _, pred = model(TactileDataset(test, comps, (224, 128))[np.arange(len(test.quality))][0])
+    du = pred.numpy() * np.asarray(s, np.float32)
+    rej = test.quality < 0.5
+    expect = np.abs(du[rej][:, :3] - test.action[rej][:, :3]).mean()
+    assert math.isclose(t1["pos_mae_mm"], expect, rel_tol=1e-3, abs_tol=1e-4)

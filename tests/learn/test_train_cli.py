@@ -173,3 +173,18 @@ def test_channels_last_training_runs_and_its_checkpoint_reads_as_usual(synthetic
     ck = checkpoint.load(tmp_path / "policy.pt")
     assert ck["config"]["channels_last"] is True and 0 < Policy(ck)(__import__("numpy").zeros((400, 700),
                                                                                           "uint8"))[0] < 1
+
+
+@pytest.mark.parametrize("profile", ["cpu", "paper"])
+def test_the_pipelines_training_is_braille_trains_profile_exactly(profile):
+    """pipeline=default / paper train with train=cpu / paper itself (a copy of it drifted once: channels-last)."""
+    from omegaconf import OmegaConf
+
+    import learn.pipeline  # noqa: F401 - registers the pipeline's schema
+
+    pipeline = {"cpu": "default", "paper": "paper"}[profile]
+    with initialize_config_module(config_module="conf", version_base="1.3"):
+        piped = OmegaConf.to_container(compose("pipeline", overrides=[f"pipeline={pipeline}"]).train.train)
+        alone = OmegaConf.to_container(compose("train", overrides=[f"train={profile}"]).train)
+    assert piped == alone
+    assert piped["channels_last"] is (profile == "cpu") and piped["profile"] == profile

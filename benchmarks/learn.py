@@ -54,15 +54,20 @@ def train_rate(size: tuple[int, int], steps: int, device: torch.device, batch: i
             t0 = time.perf_counter()
             if first_call is not None:
                 first_call.append(round(t0 - t_first, 2))
-        with torch.autocast(device.type, dtype=_amp_dtype(device), enabled=amp):
-            ql, pred = forward(img)
-            loss, _, _ = multi_head_loss(ql.float(), pred.float(), q, du, s)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+        _step(forward, opt, img, q, du, s, amp)
     if device.type == "cuda":
         torch.cuda.synchronize()
     return steps * batch / (time.perf_counter() - t0)
+
+
+def _step(forward, opt, img, q, du, s, amp: bool = False) -> None:
+    """One training step of the two heads' loss (under autocast when ``amp``)."""
+    with torch.autocast(img.device.type, dtype=_amp_dtype(img.device), enabled=amp):
+        ql, pred = forward(img)
+        loss, _, _ = multi_head_loss(ql.float(), pred.float(), q, du, s)
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
 
 
 def _amp_dtype(device: torch.device) -> torch.dtype:
@@ -83,11 +88,7 @@ def amp_deviation(size: tuple[int, int], device: torch.device, batch: int = 16) 
     q = (torch.rand(batch, device=device) > 0.5).float()
     du, s = torch.randn(batch, 5, device=device), torch.ones(5, device=device)
     for _ in range(8):
-        ql, pred = model(img)
-        loss, _, _ = multi_head_loss(ql, pred, q, du, s)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+        _step(model, opt, img, q, du, s)
     model.eval()
     with torch.no_grad():
         ql, pred = model(img)

@@ -65,13 +65,11 @@ def _lockstep(ck: dict, lines: int) -> dict:
         for s in POLICY_STRATEGIES:
             reader = make_strategy(s, policy)
             for j in range(lines):
-                w.rng = np.random.default_rng([j, 11])
-                w.reset_robot()
-                n += len(read_line(w, plate, j, reader, ReadConfig(), np.random.default_rng([j, 13])).retained)
+                n += len(read_line(w, plate, j, reader, ReadConfig(), np.random.default_rng([j, 13]), (j, 11)).retained)
         out["line_by_line_batch1"] = {"locations": n, "locations_per_s": round(n / (time.perf_counter() - t0), 2)}
         policy = Policy(ck, batch_size=8)
-        jobs = [LineJob(w, plate, j, make_strategy(s, policy), np.random.default_rng([j, 11]),
-                        np.random.default_rng([j, 13])) for s in POLICY_STRATEGIES for j in range(lines)]
+        jobs = [LineJob(w, plate, j, make_strategy(s, policy), (j, 11), np.random.default_rng([j, 13]))
+                for s in POLICY_STRATEGIES for j in range(lines)]
         t0 = time.perf_counter()
         read_lines(jobs, ReadConfig())
         n = sum(len(j.reading.retained) for j in jobs)

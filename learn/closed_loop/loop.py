@@ -20,21 +20,30 @@ policy at all, ``retry``'s only through when it stops.
 What a strategy decides (how many presses, q̂ and Δû of a press, which part of Δû is applied) is
 its object's (:mod:`learn.closed_loop.strategies`); the loop is the same for all of them.
 
+**Presses.** A press in the loop is a function of its line's robot stream, its location k, its
+attempt t and its command only: its robot noise (repeatability, camera noise window, encoder noise)
+comes from its own stream ``default_rng([*robot_seed, k, t])`` and the arm starts it from its rest
+pose (the IK's seed; the arm's path between contacts is not simulated, so where the last press left
+the joints only moved the solution within the null space of the redundant arm, ≈ 1e-3 rad). So two
+strategies that command the same pose at the same attempt of the same location meet the same contact
+— common random numbers: ``single``'s presses are ``retry``'s first presses, and every strategy's
+first press at a location is the same until a correction has moved its commands. :class:`Presses`
+presses each such press once for every reader in the world (and the policy judges its image once).
+
 **Lockstep.** Algorithm 1 for a line is written once, as a generator (:func:`line_reader`) that
 presses and then *yields* the press to be judged, receiving ``(q̂, Δû)`` back. :func:`read_line`
 drives one line; :func:`read_lines` drives many lines (of many plates and strategies) in lockstep,
 judging each round's pending presses with one batched policy call. A line's state between its steps
-is its own: the robot's joint angles and noise stream (restored into its world before each step) and
-its disturbance stream (inside the generator), so a line's presses do not depend on which lines are
-read beside it. The policy evaluates images in fixed-size, zero-padded batches
-(:meth:`learn.closed_loop.policy.Policy.batch`), whose per-image result does not depend on the
-batch's other images; hence batched and line-by-line reading give the same retained sets bit for
-bit (tested).
+is its own (the disturbance stream inside the generator; the corrections inherited), so a line's
+presses do not depend on which lines are read beside it. The policy evaluates images in fixed-size,
+zero-padded batches (:meth:`learn.closed_loop.policy.Policy.batch`), whose per-image result does not
+depend on the batch's other images; hence batched, shared and line-by-line reading give the same
+retained sets bit for bit (tested).
 """
 
 from __future__ import annotations
 
-from collections.abc import Generator, Sequence
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -106,12 +115,76 @@ class Query:
 Answer = tuple[float, np.ndarray]  # (q̂, Δû (6,) mm/deg)
 
 
+PressFn = Callable[[int, int, np.ndarray], PressResult]  # (location k, attempt t, command u) → the press
+
+
+class Presses:
+    """The closed loop's presses in one world: each a function of (line stream, k, t, command), pressed once.
+
+    :meth:`reader` gives a line's press function. A press seeds its robot noise with
+    ``default_rng([*robot_seed, k, t])`` and starts from the arm's rest pose (see the module docstring),
+    so an equal request from another reader of the same line gets the same result — the same
+    :class:`PressResult` object, or the same error raised again. A result is kept until every reader
+    of its line has moved past its location. ``asked`` and ``pressed`` count the requests and the
+    presses made.
+    """
+
+    def __init__(self, world: TwinWorld):
+        self.world = world
+        self.asked = 0
+        self.pressed = 0
+        self._kept: dict[tuple[int, ...], dict[tuple[int, int, bytes], PressResult | Exception]] = {}
+        self._at: dict[tuple[int, ...], dict[int, float]] = {}  # each reader's location on its line
+
+    def reader(self, robot_seed: Sequence[int]) -> tuple[PressFn, Callable[[], None]]:
+        """``(press, done)`` for one reader of the line whose robot stream is ``robot_seed``.
+
+        ``press(k, t, u)`` is attempt t at location k with command u; call ``done()`` when the reader
+        has finished its line (so that what only it still needed is let go).
+        """
+        stream = tuple(int(v) for v in robot_seed)
+        at = self._at.setdefault(stream, {})
+        kept = self._kept.setdefault(stream, {})
+        me = len(at)
+        at[me] = 0
+
+        def press(k: int, t: int, u: np.ndarray) -> PressResult:
+            self.asked += 1
+            if k > at[me]:
+                at[me] = k
+                oldest = min(at.values())
+                for key in [key for key in kept if key[0] < oldest]:
+                    del kept[key]
+            key = (int(k), int(t), np.asarray(u, dtype=float).tobytes())
+            if key not in kept:
+                self.world.rng = np.random.default_rng([*stream, k, t])
+                self.world.reset_robot()
+                try:
+                    kept[key] = self.world.press(u)
+                except (UnsafeContactError, IKError) as err:
+                    kept[key] = err
+                self.pressed += 1
+            got = kept[key]
+            if isinstance(got, Exception):
+                raise got
+            return got
+
+        def done() -> None:
+            at[me] = float("inf")
+            oldest = min(at.values())
+            for key in [key for key in kept if key[0] < oldest]:
+                del kept[key]
+
+        return press, done
+
+
 def line_reader(world: TwinWorld, plate: Plate, line: int, strategy: Strategy, cfg: ReadConfig,
-                rng: np.random.Generator) -> Generator[Query, Answer, LineReading]:
+                rng: np.random.Generator, press: PressFn) -> Generator[Query, Answer, LineReading]:
     """Algorithm 1 for one line, as a generator; its value (``StopIteration.value``) is the retained set.
 
     It yields each press as a :class:`Query` and is sent that press's ``(q̂, Δû)``. ``rng`` draws the
-    line's press disturbances only (the robot's own noise uses ``world.rng``); the trajectory is
+    line's press disturbances only; ``press(k, t, u)`` presses attempt t at location k with command u
+    (a :meth:`Presses.reader`: the robot's noise is the press's own); the trajectory is
     ``world.window``'s, the ideal contact ``world.contact``'s.
     """
     out = LineReading(plate.plate_id, line)
@@ -127,9 +200,9 @@ def line_reader(world: TwinWorld, plate: Plate, line: int, strategy: Strategy, c
         u_first = u.copy()
         tries: list[tuple[float, PressResult, np.ndarray]] = []
         accepted = False
-        for _t in range(t_max):
+        for t in range(t_max):
             try:
-                res = world.press(u)  # checks the safety envelope before any motion
+                res = press(k, t, u)  # checks the safety envelope before any motion
             except (UnsafeContactError, IKError):
                 break
             q_hat, du = yield Query(world, res, loc)
@@ -152,9 +225,13 @@ def line_reader(world: TwinWorld, plate: Plate, line: int, strategy: Strategy, c
 
 
 def read_line(world: TwinWorld, plate: Plate, line: int, strategy: Strategy, cfg: ReadConfig,
-              rng: np.random.Generator) -> LineReading:
-    """Scan one line with a strategy, press by press; returns the retained set (see :func:`line_reader`)."""
-    gen = line_reader(world, plate, line, strategy, cfg, rng)
+              rng: np.random.Generator, robot_seed: Sequence[int]) -> LineReading:
+    """Scan one line with a strategy, press by press; returns the retained set (see :func:`line_reader`).
+
+    ``rng`` draws the line's disturbances; ``robot_seed`` keys its presses' robot noise (:class:`Presses`).
+    """
+    press, _done = Presses(world).reader(robot_seed)
+    gen = line_reader(world, plate, line, strategy, cfg, rng, press)
     try:
         query = next(gen)
         while True:
@@ -171,49 +248,54 @@ class LineJob:
     plate: Plate
     line: int
     strategy: Strategy
-    robot_rng: np.random.Generator  # becomes ``world.rng`` while this line presses
+    robot_seed: Sequence[int]  # keys each press's robot noise (:class:`Presses`)
     disturbance_rng: np.random.Generator
-    joints: np.ndarray | None = None  # the arm's joint angles after this line's last press (rest pose at first)
     reading: LineReading | None = None  # set when the line is done
 
 
-def read_lines(jobs: Sequence[LineJob], cfg: ReadConfig, on_done=None) -> None:
-    """Read every job's line in lockstep; fills ``job.reading``.
+def read_lines(jobs: Sequence[LineJob], cfg: ReadConfig, on_done=None) -> dict[int, Presses]:
+    """Read every job's line in lockstep; fills ``job.reading``; returns each world's :class:`Presses`.
 
     Each round advances every unfinished line by one press; the round's presses are then judged,
     grouped by strategy class and policy (:func:`learn.closed_loop.strategies.judge`), so a policy
-    sees one batch per round. Before a line steps, its world gets back that line's robot state
-    (joint angles, noise stream). ``on_done(job)`` is called as each line finishes.
+    sees one batch per round, and a press that several lines share (:class:`Presses`) once.
+    ``on_done(job)`` is called as each line finishes. The result is keyed by ``id(world)``.
     """
-    gens, answers = {}, {}
+    presses: dict[int, Presses] = {}
+    gens, answers, finish = {}, {}, {}
     for i, job in enumerate(jobs):
-        job.world.reset_robot()
-        job.joints = job.world.joint_positions()
-        gens[i] = line_reader(job.world, job.plate, job.line, job.strategy, cfg, job.disturbance_rng)
+        shared = presses.setdefault(id(job.world), Presses(job.world))
+        press, finish[i] = shared.reader(job.robot_seed)
+        gens[i] = line_reader(job.world, job.plate, job.line, job.strategy, cfg, job.disturbance_rng, press)
         answers[i] = None  # send(None) starts a generator
     while gens:
         queries: dict[int, Query] = {}
         for i, gen in list(gens.items()):
             job = jobs[i]
-            job.world.rng = job.robot_rng
-            job.world.set_joint_positions(job.joints)
             try:
                 queries[i] = gen.send(answers[i])
             except StopIteration as stop:
                 job.reading = stop.value
                 del gens[i]
+                finish[i]()
                 if on_done is not None:
                     on_done(job)
-            finally:
-                job.joints = job.world.joint_positions()
         answers = {}
         groups: dict[tuple, list[int]] = {}
         for i in queries:
-            s = jobs[i].strategy
-            groups.setdefault(s.batch_key(), []).append(i)
+            groups.setdefault(jobs[i].strategy.batch_key(), []).append(i)
         for idx in groups.values():
-            for i, a in zip(idx, judge(jobs[idx[0]].strategy, [queries[i] for i in idx]), strict=True):
+            first: dict[int, int] = {}  # a shared press is judged once
+            for i in idx:
+                first.setdefault(id(queries[i].press), i)
+            unique = list(first.values())
+            for i, a in zip(unique, judge(jobs[unique[0]].strategy, [queries[i] for i in unique]), strict=True):
                 answers[i] = a
+            for i in idx:
+                if first[id(queries[i].press)] != i:
+                    q_hat, du = answers[first[id(queries[i].press)]]
+                    answers[i] = (q_hat, du.copy())
+    return presses
 
 
 def estimated_T_PS(world: TwinWorld, T_BS_measured: np.ndarray) -> np.ndarray:

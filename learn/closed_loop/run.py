@@ -44,6 +44,7 @@ from plates.corpus import corpus
 from reconstruct.channel import CellErrorModel, confusion_counts, fit
 from reconstruct.decode import LLMDecoder, NoisyChannelDecoder
 from reconstruct.lexicon import lexicon
+from twin.contact import nominal_trajectory
 from twin.factory import make_twin
 from twin.inspector import DEFECTS
 from twin.perturbation import plate_centre_mm, sample_placement_error
@@ -81,11 +82,13 @@ def _line_index(cfg: ReadAppConfig, plate_id: str, line: int) -> int:
 
 
 def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: int | None = None,
-                worker: int = 0, cell_errors: dict | None = None) -> dict[tuple[str, str, int], LineScore]:
+                worker: int = 0, cell_errors: dict | None = None) -> tuple[dict[tuple[str, str, int], LineScore], dict]:
     """Read ``plate_ids`` with every strategy, in lockstep; writes their retained sets, figures, recordings.
 
     The recordings go to ``<out>/.parts/read_<strategy>.w<worker>.rrd`` (:func:`run_reading` merges
-    them). Returns each line's Table II record keyed by ``(strategy, plate, line)``. ``threads`` caps
+    them). Returns each line's Table II record keyed by ``(strategy, plate, line)``, and the presses
+    asked for and pressed (``{"asked": n, "pressed": m}``: strategies share equal presses,
+    :class:`learn.closed_loop.loop.Presses`). ``threads`` caps
     torch's threads (one per worker process when several share the cores). ``cell_errors`` (a
     :class:`reconstruct.channel.CellErrorModel` as JSON), if given, decodes every line with the
     noisy-channel decoder besides the back-translation.
@@ -146,9 +149,11 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
             for reader in readers.values():
                 for j in cfg.lines:
                     jobs.append(LineJob(world, plate, j, reader,
-                                        robot_rng=np.random.default_rng([cfg.seed, idx, j, 11]),  # the robot's noise
+                                        robot_seed=(cfg.seed, idx, j, 11),  # the robot's noise, press by press
                                         disturbance_rng=np.random.default_rng([cfg.seed, idx, j, 13])))
-        read_lines(jobs, cfg.read, on_done=done)
+        presses = read_lines(jobs, cfg.read, on_done=done).values()
+        counts = {"asked": sum(p.asked for p in presses), "pressed": sum(p.pressed for p in presses)}
+        log.info("worker %d: %d presses asked for, %d pressed", worker, counts["asked"], counts["pressed"])
     finally:
         bar.close()
         for w in worlds:
@@ -156,7 +161,7 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
         for rec in recs.values():
             rec.flush()
             rec.disconnect()
-    return scores
+    return scores, counts
 
 
 def _merge_recordings(out: Path, strategies: list[str]) -> None:
@@ -191,17 +196,47 @@ def read_fingerprint(cfg: ReadAppConfig) -> dict:
                                      "decode.lexicon.cache_dir"), extra=extra)
 
 
-def _read_all(cfg: ReadAppConfig, out: Path, cell_errors: dict | None = None) -> dict:
-    """:func:`read_plates` over ``cfg.plates``, shared out over ``cfg.jobs`` worker processes."""
+def balanced_shares(cost: dict[str, float], n: int) -> list[list[str]]:
+    """The keys of ``cost`` in ``n`` shares of about equal total cost: longest first, each to the least loaded.
+
+    Each share keeps the keys in ``cost``'s order; equal costs are taken in that order too.
+    """
+    load = [0.0] * n
+    owner = {}
+    for key in sorted(cost, key=lambda k: -cost[k]):  # a stable sort
+        i = min(range(n), key=lambda j: load[j])
+        owner[key] = i
+        load[i] += cost[key]
+    return [[key for key in cost if owner[key] == i] for i in range(n)]
+
+
+def plate_shares(cfg: ReadAppConfig, n: int) -> list[list[str]]:
+    """``cfg.plates`` in ``n`` shares of about equal work (:func:`balanced_shares`).
+
+    A plate's work is its number of locations over ``cfg.lines`` (every strategy presses each at
+    least once). The result of a reading does not depend on the shares, only its wall time.
+    """
+    cost = {}
+    for pid in cfg.plates:
+        plate, _ = load_or_build_plate(pid, cfg.plate_dir, cfg.twin.window)
+        cost[pid] = sum(len(nominal_trajectory(plate, j, cfg.twin.window)) for j in cfg.lines)
+    return balanced_shares(cost, n)
+
+
+def _read_all(cfg: ReadAppConfig, out: Path, cell_errors: dict | None = None) -> tuple[dict, dict]:
+    """:func:`read_plates` over ``cfg.plates``, shared out over ``cfg.jobs`` worker processes (:func:`plate_shares`).
+
+    Returns the lines' records and the presses asked for and pressed.
+    """
     n = max(1, min(cfg.jobs, len(cfg.plates)))
-    shares = [list(cfg.plates[k::n]) for k in range(n)]
     if n == 1:
-        parts = [read_plates(cfg, shares[0], out, cell_errors=cell_errors)]
+        parts = [read_plates(cfg, list(cfg.plates), out, cell_errors=cell_errors)]
     else:
         threads = max(1, (os.cpu_count() or n) // n)
         parts = in_workers(n, read_plates, ((cfg, share, out, threads, k, cell_errors)
-                                            for k, share in enumerate(shares)))
-    return {key: sc for part in parts for key, sc in part.items()}
+                                            for k, share in enumerate(plate_shares(cfg, n))))
+    counts = {key: sum(c[key] for _, c in parts) for key in ("asked", "pressed")}
+    return {key: sc for part, _ in parts for key, sc in part.items()}, counts
 
 
 def _fit_config(cfg: ReadAppConfig) -> ReadAppConfig:
@@ -224,7 +259,7 @@ def learn_cell_errors(cfg: ReadAppConfig, out: Path) -> CellErrorModel:
     and counts, pooled over the strategies) and each strategy's counts. These are validation plates:
     Table II never includes them.
     """
-    found = _read_all(_fit_config(cfg), out / "validation")
+    found, _ = _read_all(_fit_config(cfg), out / "validation")
     pairs = {s: [(sc.truth, sc.read) for (name, _pid, _j), sc in sorted(found.items()) if name == s]
              for s in cfg.strategies}
     model = fit([p for s in cfg.strategies for p in pairs[s]],
@@ -268,9 +303,9 @@ def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
     if learn:
         model = learn_cell_errors(cfg, out)
     t1 = time.perf_counter()
-    found = _read_all(cfg, out, model.to_json() if model is not None else None)
+    found, presses = _read_all(cfg, out, model.to_json() if model is not None else None)
     seconds = round(time.perf_counter() - t1, 2)
-    table = {"strategies": {}, "plates": list(cfg.plates), "seed": cfg.seed,
+    table = {"strategies": {}, "plates": list(cfg.plates), "seed": cfg.seed, "presses": presses,
              "cell_errors": model.to_json() if model is not None else None}
     for strategy in cfg.strategies:
         scores = [found[strategy, pid, j] for pid in cfg.plates for j in cfg.lines]

@@ -27,7 +27,7 @@ def test_oracle_reads_a_misplaced_line_and_single_press_does_worse(en01):
             T_err[:3, 3] = [0.4, 1.1, 0.0]  # the plate lies 1.1 mm off: nominal presses catch the next line
             w.place_plate(plate, hm, T_err)
             reader = make_strategy(strategy, None if strategy == "oracle" else _FakePolicy())
-            reading = read_line(w, plate, 2, reader, ReadConfig(), np.random.default_rng(1))
+            reading = read_line(w, plate, 2, reader, ReadConfig(), np.random.default_rng(1), (0,))
             results[strategy] = reconstruct_line(w, plate, reading, cfg)
     oracle, single = results["oracle"], results["single"]
     assert oracle.exact and all(r.accepted for r in oracle.reading.retained)
@@ -61,7 +61,8 @@ def test_single_press_does_not_depend_on_the_policy_and_disturbances_are_not_inh
     for name, policy in (("accepting", _FakePolicy()), ("rejecting", _RejectingPolicy())):
         with TwinWorld(perturbation=pert, rng=np.random.default_rng(0)) as w:
             w.place_plate(plate, hm)
-            reading = read_line(w, plate, 1, make_strategy("single", policy), ReadConfig(), np.random.default_rng(5))
+            reading = read_line(w, plate, 1, make_strategy("single", policy), ReadConfig(), np.random.default_rng(5),
+                                (0,))
         images[name] = [r.image for r in reading.retained]
         assert all(r.accepted == (name == "accepting") for r in reading.retained)
     assert len(images["accepting"]) >= 9
@@ -84,7 +85,7 @@ def test_inherited_corrections_pay_off_only_when_neighbouring_disturbances_are_a
             with TwinWorld(perturbation=pert, rng=np.random.default_rng(line)) as w:
                 w.place_plate(plate, hm)
                 reading = read_line(w, plate, line, make_strategy("oracle"), ReadConfig(),
-                                    np.random.default_rng([4, line]))
+                                    np.random.default_rng([4, line]), (line,))
             n += sum(r.attempts for r in reading.retained)
             ok += sum(r.attempts == 1 for r in reading.retained[1:])
             locs += len(reading.retained)
@@ -121,7 +122,7 @@ def test_strategies_come_from_one_registry_and_a_new_one_is_one_class(en01):
         with TwinWorld(perturbation=pert, rng=np.random.default_rng(0)) as w:
             w.place_plate(plate, hm)
             reading = read_line(w, plate, 1, make_strategy("test_depth_only", _RejectingPolicy()), ReadConfig(t_max=2),
-                                np.random.default_rng(5))
+                                np.random.default_rng(5), (0,))
         assert all(r.attempts == 2 and not r.accepted for r in reading.retained)  # its loop ran to t_max
         with pytest.raises(ValueError, match="already registered"):
             register_strategy("full")(DepthOnly)
@@ -264,7 +265,7 @@ def test_a_policy_answer_does_not_depend_on_the_batch_beside_it(tmp_path):
 
 
 def test_lockstep_reading_gives_the_line_by_line_retained_sets_bit_for_bit(en01, tmp_path):
-    """Many lines and strategies in one world, judged in shared batches = each line read alone."""
+    """Lines read in lockstep, judged in shared batches, equal presses pressed once = each line read alone."""
     from learn import checkpoint
     from learn.closed_loop.loop import LineJob, read_lines
     from learn.closed_loop.policy import Policy
@@ -280,13 +281,12 @@ def test_lockstep_reading_gives_the_line_by_line_retained_sets_bit_for_bit(en01,
         alone = {}
         for s in names:
             for j in (0, 3):
-                w.rng = np.random.default_rng([j, 11])
-                w.reset_robot()
-                alone[s, j] = read_line(w, plate, j, make_strategy(s, policy), cfg, np.random.default_rng([j, 13]))
-        jobs = [LineJob(w, plate, j, make_strategy(s, policy), np.random.default_rng([j, 11]),
-                        np.random.default_rng([j, 13])) for s in names for j in (0, 3)]
+                alone[s, j] = read_line(w, plate, j, make_strategy(s, policy), cfg, np.random.default_rng([j, 13]),
+                                        (j, 11))
+        jobs = [LineJob(w, plate, j, make_strategy(s, policy), (j, 11), np.random.default_rng([j, 13]))
+                for s in names for j in (0, 3)]
         finished = []
-        read_lines(jobs, cfg, on_done=lambda job: finished.append((job.strategy.name, job.line)))
+        shared = read_lines(jobs, cfg, on_done=lambda job: finished.append((job.strategy.name, job.line)))[id(w)]
     assert sorted(finished) == sorted(alone)
     presses = 0
     for job in jobs:
@@ -297,6 +297,10 @@ def test_lockstep_reading_gives_the_line_by_line_retained_sets_bit_for_bit(en01,
             assert (x.q_hat, x.attempts, x.accepted) == (y.q_hat, y.attempts, y.accepted)
             presses += x.attempts
     assert presses > len(jobs) * 9 * 1.3  # retries happened: the lines really ran out of step
+    # equal presses were pressed once: every single press is retry's first press at that location
+    assert shared.asked == presses
+    singles = sum(len(j.reading.retained) for j in jobs if j.strategy.name == "single")
+    assert shared.asked - shared.pressed >= singles
 
 
 @pytest.mark.slow
@@ -348,3 +352,12 @@ def test_press_metrics_count_presses_and_the_heads_verdicts_and_the_papers_attem
     m = strategy_metrics(lines, t_max=3)
     md = table2_markdown({"strategies": {"retry": m}})
     assert "| retry | paper | ≤ 32.0 / — / — |" in md and "| retry | braille-twin | 40.0 / 20.0 / 20.0 | 20.0 |" in md
+
+
+def test_plates_are_shared_out_by_their_work_longest_first():
+    from learn.closed_loop.run import balanced_shares
+
+    cost = {"a": 10, "b": 9, "c": 1, "d": 1, "e": 1}
+    assert balanced_shares(cost, 2) == [["a", "d"], ["b", "c", "e"]]  # 11 / 11 (every other plate: 12 / 10)
+    assert balanced_shares(cost, 1) == [list(cost)]
+    assert sorted(k for share in balanced_shares(cost, 3) for k in share) == sorted(cost)

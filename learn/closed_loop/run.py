@@ -12,6 +12,7 @@ Table II.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import logging
@@ -88,15 +89,19 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
     The recordings go to ``<out>/.parts/read_<strategy>.w<worker>.rrd`` (:func:`run_reading` merges
     them). Returns each line's Table II record keyed by ``(strategy, plate, line)``, and the presses
     asked for and pressed (``{"asked": n, "pressed": m}``: strategies share equal presses,
-    :class:`learn.closed_loop.loop.Presses`). ``threads`` caps
-    torch's threads (one per worker process when several share the cores). ``cell_errors`` (a
+    :class:`learn.closed_loop.loop.Presses`). ``threads`` caps torch's and OpenCV's threads and the
+    fusion's tile pool (a worker process's share of the cores when several share them; the results do
+    not depend on it). ``cell_errors`` (a
     :class:`reconstruct.channel.CellErrorModel` as JSON), if given, decodes every line with the
     noisy-channel decoder besides the back-translation.
     """
     if threads is not None:
+        import cv2
         import torch
 
         torch.set_num_threads(threads)
+        cv2.setNumThreads(threads)
+        cfg = dataclasses.replace(cfg, fusion=dataclasses.replace(cfg.fusion, threads=min(cfg.fusion.threads, threads)))
     decoder = None
     if cell_errors is not None:
         decoder = NoisyChannelDecoder(CellErrorModel.from_json(cell_errors), cfg.decode.noisy_channel,

@@ -1,6 +1,7 @@
 """Reading benchmarks (JSON): reconstruction ms per line, lockstep vs line-by-line, and the full reading run.
 
-    .venv/bin/python -m benchmarks.read [--policy outputs/pipeline/train/policy.pt] [--lines 2] [--jobs 1,2]
+    .venv/bin/python -m benchmarks.read [--policy outputs/pipeline/train/policy.pt] [--lines 2] [--jobs 1,2] \
+        [--error-model outputs/pipeline/read/cell_errors.json] [--plate-dir outputs/pipeline/plates]
 
 * ``reconstruct_ms_per_line``: fusion + refinement + cell organisation + decoding of one line's
   retained set (en06 line 0, ideal contacts), median of repeats (target ≤ 20 ms).
@@ -9,7 +10,10 @@
   all lines in lockstep with the policy's fixed batches (:func:`learn.closed_loop.loop.read_lines`).
 * ``reading``: ``braille-read`` as the main job runs it (all five strategies, the ten online plates,
   figures and recordings), in a fresh process per ``--jobs`` value, wall time from the command
-  line; target ≤ 120 s on 2 cores.
+  line; target ≤ 120 s on 2 cores. Pass the main job's ``--error-model`` and ``--plate-dir`` to time
+  what its read stage times (else the validation plates are read first to learn the error model, and
+  the plates are built in each worker; ``reading_s`` is the online plates alone either way).
+  ``--override`` passes braille-read overrides (a smaller reading: ``--override 'plates=[en06]'``).
 
 Without a checkpoint the policy is randomly initialised: it never accepts, so every location takes
 ``t_max`` presses (slower than a trained policy); pass the main job's ``policy.pt`` for the real mix.
@@ -78,18 +82,17 @@ def _lockstep(ck: dict, lines: int) -> dict:
     return out
 
 
-def _reading(policy: str, jobs: int, out: Path) -> dict:
+def _reading(policy: str, jobs: int, out: Path, extra: list[str]) -> dict:
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "learn.closed_loop", f"policy={policy}", f"out_dir={out}",
-                           f"jobs={jobs}", "progress=false", f"hydra.run.dir={out}/.hydra-run"],
-                          capture_output=True, text=True)
+                           f"jobs={jobs}", "progress=false", f"hydra.run.dir={out}.hydra-run", *extra],
+                          capture_output=True, text=True)  # Hydra's run folder outside out_dir, which must be new
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(f"braille-read failed:\n{proc.stderr[-3000:]}")
     table = json.loads((out / "table2.json").read_text())
-    return {"wall_s": round(wall, 1), "reading_s": table["seconds"]["reading"],
+    return {"wall_s": round(wall, 1), "reading_s": table["seconds"]["reading"], "presses": table["presses"],
             "locations": sum(m["n_locations"] for m in table["strategies"].values()),
-            "presses": round(sum(m["attempts_per_location"] * m["n_locations"] for m in table["strategies"].values())),
             "table2": {k: [m["tactile_quality"], m["reconstruction"]["all"], m["line_accuracy"]]
                        for k, m in table["strategies"].items()}}
 
@@ -99,6 +102,10 @@ def main() -> None:
     parser.add_argument("--policy", default=None)
     parser.add_argument("--lines", type=int, default=2)
     parser.add_argument("--jobs", default="2", help="comma-separated jobs= values for the full reading run")
+    parser.add_argument("--error-model", default=None, help="the main job's cell_errors.json (else learnt first)")
+    parser.add_argument("--plate-dir", default=None, help="prebuilt plates (the main job's plates/)")
+    parser.add_argument("--override", action="append", default=[],
+                        help="a braille-read override for the reading run (repeatable; then no target is checked)")
     parser.add_argument("--skip-reading", action="store_true")
     args = parser.parse_args()
     result = {"benchmark": "read", "cpus": os.cpu_count(), "threads": torch.get_num_threads(),
@@ -110,7 +117,7 @@ def main() -> None:
         cfg = ReadAppConfig(plates=["en06"])
         with TwinWorld(perturbation=PerturbationConfig(), rng=np.random.default_rng(0)) as w:
             w.place_plate(plate, hm)
-            reading = read_line(w, plate, 0, make_strategy("oracle"), ReadConfig(), np.random.default_rng(0))
+            reading = read_line(w, plate, 0, make_strategy("oracle"), ReadConfig(), np.random.default_rng(0), (0, 11))
             times = []
             for _ in range(10):
                 t0 = time.perf_counter()
@@ -121,11 +128,14 @@ def main() -> None:
         result["reconstruct_target_ms"] = 20
         result["lockstep"] = _lockstep(ck, args.lines)
         if not args.skip_reading:
-            result["reading"] = {f"jobs={j}": _reading(ck_path, int(j), Path(tmp) / f"read{j}")
+            extra = [f"decode.error_model={args.error_model}"] if args.error_model else []
+            extra += [f"plate_dir={args.plate_dir}"] if args.plate_dir else []
+            result["reading_overrides"] = extra + args.override
+            result["reading"] = {f"jobs={j}": _reading(ck_path, int(j), Path(tmp) / f"read{j}", extra + args.override)
                                  for j in args.jobs.split(",")}
             runs = result["reading"].values()
             default = f"jobs={ReadAppConfig().jobs}"
-            if default in result["reading"]:
+            if default in result["reading"] and not args.override:
                 result["reading_target"] = {"wall_s": 120, "at": default,
                                             "met": result["reading"][default]["wall_s"] <= 120}
             tables = [r["table2"] for r in runs]

@@ -1,0 +1,33 @@
+"""The reading benchmark runs against the loop's current API and measures what it says (a smoke run)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_read_benchmark_reconstructs_a_line_compares_lockstep_with_line_by_line_and_times_a_reading():
+    small = ["plates=[en06]", "lines=[0]", "strategies=[single,oracle]", "decode.method=backtranslate",
+             "figures=false"]
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.read", "--lines", "1", "--jobs", "1",
+                           *[f"--override={o}" for o in small]],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout)
+    assert out["benchmark"] == "read"
+    assert out["reconstruct_exact"] is True  # the oracle's ideal line of en06 reads back exactly
+    assert 0 < out["reconstruct_ms_per_line"] < 10_000
+    step = out["lockstep"]
+    # the same lines (four strategies × one line) read both ways: the same number of retained locations
+    assert step["line_by_line_batch1"]["locations"] == step["lockstep_batch8"]["locations"] > 0
+    assert step["speedup"] > 0
+    run = out["reading"]["jobs=1"]  # the reading ran as asked: one line of en06, two strategies
+    assert run["table2"].keys() == {"single", "oracle"}
+    assert run["presses"]["asked"] >= run["presses"]["pressed"] > 0
+    assert 0 < run["reading_s"] < run["wall_s"]
+    assert "reading_target" not in out  # a reduced reading is not held against the target

@@ -125,16 +125,35 @@ class Presses:
     ``default_rng([*robot_seed, k, t])`` and starts from the arm's rest pose (see the module docstring),
     so an equal request from another reader of the same line gets the same result — the same
     :class:`PressResult` object, or the same error raised again. A result is kept until every reader
-    of its line has moved past its location. ``asked`` and ``pressed`` count the requests and the
-    presses made.
+    of its line has moved past its location, and with it its judgments (:meth:`judgment`,
+    :meth:`remember`: a reader that lags behind another gets the verdict the other got, without the
+    policy seeing the image again). ``asked`` and ``pressed`` count the requests and the presses
+    made, ``judged`` the judgments remembered (each press judged once per judge).
     """
 
     def __init__(self, world: TwinWorld):
         self.world = world
         self.asked = 0
         self.pressed = 0
+        self.judged = 0
         self._kept: dict[tuple[int, ...], dict[tuple[int, int, bytes], PressResult | Exception]] = {}
         self._at: dict[tuple[int, ...], dict[int, float]] = {}  # each reader's location on its line
+        self._verdicts: dict[int, dict[tuple, Answer]] = {}  # id of a kept result → its judgments by judge
+
+    def judgment(self, result: PressResult, judge_key: tuple) -> Answer | None:
+        """The ``(q̂, Δû)`` that ``judge_key``'s judge gave ``result`` (a kept press of this world), if any."""
+        got = self._verdicts.get(id(result), {}).get(judge_key)
+        return None if got is None else (got[0], got[1].copy())
+
+    def remember(self, result: PressResult, judge_key: tuple, answer: Answer) -> None:
+        """Keep ``answer`` as ``judge_key``'s judgment of ``result`` for as long as the press is kept."""
+        if id(result) in self._verdicts:  # a kept result (the key cannot outlive the object: both go together)
+            self._verdicts[id(result)][judge_key] = (answer[0], answer[1].copy())
+            self.judged += 1
+
+    def _forget(self, kept: dict, oldest: float) -> None:
+        for key in [key for key in kept if key[0] < oldest]:
+            self._verdicts.pop(id(kept.pop(key)), None)
 
     def reader(self, robot_seed: Sequence[int]) -> tuple[PressFn, Callable[[], None]]:
         """``(press, done)`` for one reader of the line whose robot stream is ``robot_seed``.
@@ -152,15 +171,14 @@ class Presses:
             self.asked += 1
             if k > at[me]:
                 at[me] = k
-                oldest = min(at.values())
-                for key in [key for key in kept if key[0] < oldest]:
-                    del kept[key]
+                self._forget(kept, min(at.values()))
             key = (int(k), int(t), np.asarray(u, dtype=float).tobytes())
             if key not in kept:
                 self.world.rng = np.random.default_rng([*stream, k, t])
                 self.world.reset_robot()
                 try:
                     kept[key] = self.world.press(u)
+                    self._verdicts[id(kept[key])] = {}
                 except (UnsafeContactError, IKError) as err:
                     kept[key] = err
                 self.pressed += 1
@@ -171,9 +189,7 @@ class Presses:
 
         def done() -> None:
             at[me] = float("inf")
-            oldest = min(at.values())
-            for key in [key for key in kept if key[0] < oldest]:
-                del kept[key]
+            self._forget(kept, min(at.values()))
 
         return press, done
 
@@ -284,15 +300,21 @@ def read_lines(jobs: Sequence[LineJob], cfg: ReadConfig, on_done=None) -> dict[i
         groups: dict[tuple, list[int]] = {}
         for i in queries:
             groups.setdefault(jobs[i].strategy.batch_key(), []).append(i)
-        for idx in groups.values():
-            first: dict[int, int] = {}  # a shared press is judged once
+        for key, idx in groups.items():
+            first: dict[int, int] = {}  # a shared press is judged once, in this round or an earlier one
             for i in idx:
-                first.setdefault(id(queries[i].press), i)
+                got = presses[id(jobs[i].world)].judgment(queries[i].press, key)
+                if got is not None:
+                    answers[i] = got
+                else:
+                    first.setdefault(id(queries[i].press), i)
             unique = list(first.values())
-            for i, a in zip(unique, judge(jobs[unique[0]].strategy, [queries[i] for i in unique]), strict=True):
-                answers[i] = a
+            if unique:
+                for i, a in zip(unique, judge(jobs[unique[0]].strategy, [queries[i] for i in unique]), strict=True):
+                    answers[i] = a
+                    presses[id(jobs[i].world)].remember(queries[i].press, key, a)
             for i in idx:
-                if first[id(queries[i].press)] != i:
+                if i not in answers:
                     q_hat, du = answers[first[id(queries[i].press)]]
                     answers[i] = (q_hat, du.copy())
     return presses

@@ -88,10 +88,10 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
 
     The recordings go to ``<out>/.parts/read_<strategy>.w<worker>.rrd`` (:func:`run_reading` merges
     them). Returns each line's Table II record keyed by ``(strategy, plate, line)``, and the presses
-    asked for and pressed (``{"asked": n, "pressed": m}``: strategies share equal presses,
-    :class:`learn.closed_loop.loop.Presses`). ``threads`` caps torch's and OpenCV's threads and the
-    fusion's tile pool (a worker process's share of the cores when several share them; the results do
-    not depend on it). ``cell_errors`` (a
+    asked for, pressed and judged (``{"asked": n, "pressed": m, "judged": j}``: strategies share equal
+    presses and their verdicts, :class:`learn.closed_loop.loop.Presses`). ``threads`` caps torch's and
+    OpenCV's threads and the fusion's tile pool (a worker process's share of the cores when several
+    share them; the results do not depend on it). ``cell_errors`` (a
     :class:`reconstruct.channel.CellErrorModel` as JSON), if given, decodes every line with the
     noisy-channel decoder besides the back-translation.
     """
@@ -157,8 +157,9 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
                                         robot_seed=(cfg.seed, idx, j, 11),  # the robot's noise, press by press
                                         disturbance_rng=np.random.default_rng([cfg.seed, idx, j, 13])))
         presses = read_lines(jobs, cfg.read, on_done=done).values()
-        counts = {"asked": sum(p.asked for p in presses), "pressed": sum(p.pressed for p in presses)}
-        log.info("worker %d: %d presses asked for, %d pressed", worker, counts["asked"], counts["pressed"])
+        counts = {k: sum(getattr(p, k) for p in presses) for k in ("asked", "pressed", "judged")}
+        log.info("worker %d: %d presses asked for, %d pressed, %d judgments", worker, counts["asked"],
+                 counts["pressed"], counts["judged"])
     finally:
         bar.close()
         for w in worlds:
@@ -231,7 +232,7 @@ def plate_shares(cfg: ReadAppConfig, n: int) -> list[list[str]]:
 def _read_all(cfg: ReadAppConfig, out: Path, cell_errors: dict | None = None) -> tuple[dict, dict]:
     """:func:`read_plates` over ``cfg.plates``, shared out over ``cfg.jobs`` worker processes (:func:`plate_shares`).
 
-    Returns the lines' records and the presses asked for and pressed.
+    Returns the lines' records and the presses asked for, pressed and judged.
     """
     n = max(1, min(cfg.jobs, len(cfg.plates)))
     if n == 1:
@@ -240,7 +241,7 @@ def _read_all(cfg: ReadAppConfig, out: Path, cell_errors: dict | None = None) ->
         threads = max(1, (os.cpu_count() or n) // n)
         parts = in_workers(n, read_plates, ((cfg, share, out, threads, k, cell_errors)
                                             for k, share in enumerate(plate_shares(cfg, n))))
-    counts = {key: sum(c[key] for _, c in parts) for key in ("asked", "pressed")}
+    counts = {key: sum(c[key] for _, c in parts) for key in ("asked", "pressed", "judged")}
     return {key: sc for part, _ in parts for key, sc in part.items()}, counts
 
 

@@ -303,6 +303,34 @@ def test_lockstep_reading_gives_the_line_by_line_retained_sets_bit_for_bit(en01,
     assert shared.asked - shared.pressed >= singles
 
 
+def test_a_shared_press_is_judged_once_even_when_its_readers_are_rounds_apart(en01, tmp_path):
+    """A lagging reader gets the verdict a shared press was given, not a new one.
+
+    Single and retry share every first press; retry lags behind (3 presses a location), and the policy
+    still sees each press once: its verdict is kept with the press.
+    """
+    from learn import checkpoint
+    from learn.closed_loop.loop import LineJob, read_lines
+    from learn.closed_loop.policy import Policy
+
+    plate, hm = en01
+    policy = Policy(checkpoint.load(_random_checkpoint(tmp_path / "p.pt")), batch_size=4)
+    seen = []  # the images the policy is given
+    batch = policy.batch
+    policy.batch = lambda images: (seen.extend(images), batch(images))[1]
+    cfg = ReadConfig(t_max=3)
+    with TwinWorld(perturbation=PerturbationConfig(), rng=np.random.default_rng(0)) as w:
+        w.place_plate(plate, hm)
+        jobs = [LineJob(w, plate, 0, make_strategy(s, policy), (0, 11), np.random.default_rng([0, 13]))
+                for s in ("single", "retry")]
+        shared = read_lines(jobs, cfg)[id(w)]
+    single, retry = (job.reading.retained for job in jobs)
+    assert all(r.attempts == 3 and not r.accepted for r in retry)  # a random head never accepts: retry lags
+    n = len(single)
+    assert n >= 9 and shared.asked == 4 * n and shared.pressed == 3 * n  # its first presses are single's
+    assert len(seen) == shared.judged == shared.pressed  # each press's image judged once, none again
+
+
 @pytest.mark.slow
 def test_a_reading_run_does_not_depend_on_its_worker_processes(tmp_path):
     """jobs=1 and jobs=2: the same Table II, byte-identical retained sets, one complete recording per strategy."""

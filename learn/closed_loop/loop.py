@@ -131,6 +131,8 @@ class Presses:
     made, ``judged`` the judgments remembered (each press judged once per judge).
     """
 
+    COUNTERS = ("asked", "pressed", "judged")
+
     def __init__(self, world: TwinWorld):
         self.world = world
         self.asked = 0

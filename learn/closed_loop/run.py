@@ -34,7 +34,7 @@ from common.stamp import claim, fingerprint
 from common.workers import in_workers
 from learn import checkpoint
 from learn.closed_loop.config import ReadAppConfig
-from learn.closed_loop.loop import LineJob, LineReading, read_lines
+from learn.closed_loop.loop import LineJob, LineReading, Presses, read_lines
 from learn.closed_loop.policy import Policy
 from learn.closed_loop.reconstruction import LineResult, LineScore, reconstruct_line
 from learn.closed_loop.recording import log_line
@@ -157,7 +157,7 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
                                         robot_seed=(cfg.seed, idx, j, 11),  # the robot's noise, press by press
                                         disturbance_rng=np.random.default_rng([cfg.seed, idx, j, 13])))
         presses = read_lines(jobs, cfg.read, on_done=done).values()
-        counts = {k: sum(getattr(p, k) for p in presses) for k in ("asked", "pressed", "judged")}
+        counts = {k: sum(getattr(p, k) for p in presses) for k in Presses.COUNTERS}
         log.info("worker %d: %d presses asked for, %d pressed, %d judgments", worker, counts["asked"],
                  counts["pressed"], counts["judged"])
     finally:
@@ -241,7 +241,7 @@ def _read_all(cfg: ReadAppConfig, out: Path, cell_errors: dict | None = None) ->
         threads = max(1, (os.cpu_count() or n) // n)
         parts = in_workers(n, read_plates, ((cfg, share, out, threads, k, cell_errors)
                                             for k, share in enumerate(plate_shares(cfg, n))))
-    counts = {key: sum(c[key] for _, c in parts) for key in ("asked", "pressed", "judged")}
+    counts = {key: sum(c[key] for _, c in parts) for key in Presses.COUNTERS}
     return {key: sc for part, _ in parts for key, sc in part.items()}, counts
 
 

@@ -26,8 +26,6 @@ from plates.geometry import DEFAULT_PRESET
 from plates.heightmap import HeightMap, height_map
 from plates.io import heightmap_bytes, load_heightmap, load_plate, plate_to_dict, write_plate_dir
 from plates.layout import Margins, Plate, PlateLimits, layout_plate
-from plates.mesh import counter_plate_mesh, plate_mesh
-from plates.preview import render_preview
 from plates.translate import DEFAULT_TABLE, TABLES
 from plates.window import SensingWindow, check_same_window
 
@@ -101,6 +99,9 @@ def build_plate(req: PlateRequest, pc: PlateConfig) -> Plate:
 
 def plate_files(plate: Plate, cfg: PlatesAppConfig) -> dict[str, bytes]:
     """Every output file of a plate, built in memory (nothing is written if any step fails)."""
+    from plates.mesh import counter_plate_mesh, plate_mesh  # trimesh and matplotlib only where plates are built:
+    from plates.preview import render_preview  # the twin and the reader load built plates (≈ 1.4 s per process)
+
     mc = cfg.mesh
     body = plate_mesh(plate, mc.tolerance_mm, mc.segments, mc.rings)
     hm = height_map(plate, cfg.heightmap.resolution_mm)

@@ -48,7 +48,7 @@ from plates.layout import Plate
 from plates.window import SensingWindow
 from twin.contact import ContactConfig, contact_depth_and_tilt, ideal_T_PS, nominal_trajectory
 from twin.fabrication import printed
-from twin.inspector import Inspector, InspectorConfig
+from twin.inspector import Inspection, Inspector, InspectorConfig
 from twin.kinematics import (
     JOINT_EFFORT_NM,
     JOINT_LIMITS_RAD,
@@ -121,6 +121,7 @@ class PressResult:
         frame: the tactile frame.
         ik_residual_mm: position residual of the contact IK solution.
         steps: simulation steps of the descent and settling.
+        inspections: the inspector's verdicts on this press's image, kept by :meth:`TwinWorld.inspect`.
     """
 
     u_commanded: np.ndarray
@@ -131,6 +132,7 @@ class PressResult:
     frame: TactileFrame
     ik_residual_mm: float
     steps: int
+    inspections: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def u_measured(self) -> np.ndarray:
@@ -374,6 +376,20 @@ class TwinWorld:
                 f"(world.housing_clearance_mm={self.cfg.housing_clearance_mm})")
 
     # -- the press cycle ------------------------------------------------------------------------
+    def inspect(self, res: PressResult, plate: Plate, line: int, ideal_T_PS: np.ndarray) -> Inspection:
+        """The inspector's verdict on a press's image for ``line`` and the location's ideal pose.
+
+        The inspector is pure code, so a verdict is computed once per press, line and ideal pose and
+        kept with the press (``res.inspections``): a press that several readers share (the closed
+        loop's strategies, :class:`learn.closed_loop.loop.Presses`) is inspected once.
+        """
+        key = (id(self.inspector), plate.plate_id, int(line), np.asarray(ideal_T_PS, np.float64).tobytes())
+        got = res.inspections.get(key)
+        if got is None:
+            got = res.inspections[key] = self.inspector.inspect(res.frame.image, plate, res.T_PS_true, line,
+                                                                ideal_T_PS)
+        return got
+
     def press(self, u: np.ndarray) -> PressResult:
         """One press cycle at commanded pose ``u`` (mm, deg); see the module docstring."""
         u = np.asarray(u, dtype=float)

@@ -236,7 +236,7 @@ def line_reader(world: TwinWorld, plate: Plate, line: int, strategy: Strategy, c
         if accepted:
             offset = offset + pose_delta(u_first, u_kept)
             offset[5] = 0.0
-        insp = world.inspector.inspect(res.frame.image, plate, res.T_PS_true, line, ideal_P)
+        insp = world.inspect(res, plate, line, ideal_P)  # once per press, whichever readers keep it
         out.retained.append(Retained(line, k, res.frame.image, res.T_BS_measured, res.T_PS_true, q_hat, accepted,
                                      len(tries), insp))
     return out

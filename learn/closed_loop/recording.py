@@ -2,10 +2,30 @@
 
 from __future__ import annotations
 
+import weakref
+
 import cv2
 import numpy as np
 
 from learn.closed_loop.reconstruction import LineResult
+
+_PNG: dict[int, tuple[weakref.ref, bytes]] = {}  # id of a live image → (a weak reference to it, its PNG)
+
+
+def png(image: np.ndarray) -> bytes:
+    """``image`` as PNG bytes, encoded once while the array lives.
+
+    The strategies that share a press retain the same image array (:class:`learn.closed_loop.loop.Presses`),
+    so each of their recordings logs the same bytes without encoding them again. An entry goes with its
+    array (a weak reference's callback), so an id that a later array reuses never finds a stale entry.
+    """
+    key = id(image)
+    hit = _PNG.get(key)
+    if hit is not None and hit[0]() is image:
+        return hit[1]
+    data = cv2.imencode(".png", image)[1].tobytes()
+    _PNG[key] = (weakref.ref(image, lambda _ref, key=key: _PNG.pop(key, None)), data)
+    return data
 
 
 def log_line(rec, lr: LineResult, index: int) -> None:
@@ -15,8 +35,7 @@ def log_line(rec, lr: LineResult, index: int) -> None:
     base = f"read/{lr.plate_id}/line{lr.line}"
     for i, r in enumerate(lr.reading.retained):
         rec.set_time("location", sequence=index * 100 + i)
-        rec.log(f"{base}/retained", rr.EncodedImage(contents=cv2.imencode(".png", r.image)[1].tobytes(),
-                                                    media_type="image/png"))
+        rec.log(f"{base}/retained", rr.EncodedImage(contents=png(r.image), media_type="image/png"))
         rec.log(f"{base}/pose", rr.Transform3D(translation=r.T_BS_measured[:3, 3], mat3x3=r.T_BS_measured[:3, :3]))
     rec.set_time("location", sequence=index * 100 + 99)
     rec.log(f"{base}/M", rr.Image((np.clip(lr.fused.M, 0, 1) * 255).astype(np.uint8)))

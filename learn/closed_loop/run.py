@@ -35,7 +35,6 @@ from common.workers import in_workers
 from learn import checkpoint
 from learn.closed_loop.config import ReadAppConfig
 from learn.closed_loop.loop import LineJob, LineReading, Presses, read_lines
-from learn.closed_loop.policy import Policy
 from learn.closed_loop.reconstruction import LineResult, LineScore, reconstruct_line
 from learn.closed_loop.recording import log_line
 from learn.closed_loop.report import bar_chart, line_figure, strategy_metrics, table2_markdown
@@ -108,6 +107,8 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
                                       cfg.decode.lexicon)
     policy = None
     if any(strategy_class(s).needs_policy for s in cfg.strategies):
+        from learn.closed_loop.policy import Policy  # torchvision (≈ 2.5 s to import) only where the policy runs
+
         policy = Policy(checkpoint.load(cfg.policy), batch_size=cfg.read.batch_size)
     readers = {s: make_strategy(s, policy) for s in cfg.strategies}
     tc = cfg.twin

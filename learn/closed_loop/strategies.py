@@ -176,5 +176,5 @@ class Oracle(Full):
 
     def assess(self, world: TwinWorld, press: PressResult, loc: Location) -> tuple[float, np.ndarray]:
         """q̂ = 1 for an acceptable image, else 0; Δû = ideal − achieved (true poses)."""
-        insp = world.inspector.inspect(press.frame.image, loc.plate, press.T_PS_true, loc.line, loc.ideal_T_PS)
+        insp = world.inspect(press, loc.plate, loc.line, loc.ideal_T_PS)
         return (1.0 if insp.acceptable else 0.0), pose_delta(matrix_to_pose(press.T_BS_true), loc.u_true_ideal)

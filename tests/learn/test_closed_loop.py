@@ -389,3 +389,25 @@ def test_plates_are_shared_out_by_their_work_longest_first():
     assert balanced_shares(cost, 2) == [["a", "d"], ["b", "c", "e"]]  # 11 / 11 (every other plate: 12 / 10)
     assert balanced_shares(cost, 1) == [list(cost)]
     assert sorted(k for share in balanced_shares(cost, 3) for k in share) == sorted(cost)
+
+
+def test_a_retained_image_is_encoded_once_for_every_recording(monkeypatch):
+    """Strategies that share a press log its image's PNG, encoded once; the entry goes with the array."""
+    import gc
+
+    import cv2
+
+    from learn.closed_loop import recording
+
+    image = np.random.default_rng(3).integers(0, 256, (40, 70), dtype=np.uint8)
+    want = cv2.imencode(".png", image)[1].tobytes()
+    calls = []
+    encode = cv2.imencode
+    monkeypatch.setattr(cv2, "imencode", lambda *a: (calls.append(a[0]), encode(*a))[1])
+    assert recording.png(image) == want and recording.png(image) == want and len(calls) == 1
+    twin = image.copy()  # equal pixels, another array: its own entry
+    assert recording.png(twin) == want and len(calls) == 2
+    key = id(image)
+    del image
+    gc.collect()
+    assert key not in recording._PNG and id(twin) in recording._PNG

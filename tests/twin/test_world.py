@@ -52,6 +52,26 @@ def test_press_at_the_ideal_pose_is_acceptable_and_accurate(world, en01, inspect
         assert insp.acceptable, insp.summary
 
 
+def test_a_press_is_inspected_once_per_line_and_ideal_pose(world, en01, contact, monkeypatch):
+    """TwinWorld.inspect keeps the inspector's verdict with the press; another line or pose is judged anew."""
+    plate, _ = en01
+    res = world.press(ideal_contact_pose(world.T_BP_actual, plate, 1, 3, contact, WINDOW))
+    ideal = ideal_T_PS(plate, 1, 3, contact, WINDOW)
+    want = world.inspector.inspect(res.frame.image, plate, res.T_PS_true, 1, ideal)
+    calls = []
+    inspect = world.inspector.inspect
+    monkeypatch.setattr(world.inspector, "inspect", lambda *a: (calls.append(a[3]), inspect(*a))[1])
+    first = world.inspect(res, plate, 1, ideal)
+    assert world.inspect(res, plate, 1, ideal.copy()) is first and len(calls) == 1
+    assert first.acceptable == want.acceptable and first.counts == want.counts and first.summary == want.summary
+    other = world.inspect(res, plate, 2, ideal_T_PS(plate, 2, 3, contact, WINDOW))  # the same image, another line
+    assert len(calls) == 2 and other is not first and not other.acceptable  # line 1's contact shows no line 2
+    shifted = ideal.copy()
+    shifted[0, 3] += 1.0
+    world.inspect(res, plate, 1, shifted)
+    assert len(calls) == 3
+
+
 def test_ik_solution_satisfies_our_forward_kinematics(world, en01, contact):
     plate, _ = en01
     T = pose_to_matrix(ideal_contact_pose(world.T_BP_actual, plate, 1, 3, contact, WINDOW))

@@ -220,6 +220,17 @@ def load_or_build_plate(plate_id: str, plate_dir: str | None, window: SensingWin
     return load_plate(d), load_heightmap(d / "heightmap.npz")
 
 
+def load_or_build_layout(plate_id: str, plate_dir: str | None, window: SensingWindow) -> Plate:
+    """The plate of :func:`load_or_build_plate` without its height map (checks and schedules need no more).
+
+    Reading a built plate's ``heightmap.npz`` costs ≈ 0.1 s; its ``plate.json`` a millisecond. The same
+    checks and errors as :func:`load_or_build_plate`.
+    """
+    if plate_dir is None:
+        return corpus_plate(plate_id)[0]
+    return load_plate(check_plate_dir(plate_id, plate_dir, window))
+
+
 def check_plate_dir(plate_id: str, plate_dir: str, window: SensingWindow) -> Path:
     """The checked folder of ``plate_id`` under ``plate_dir`` (or ``plate_dir`` itself).
 

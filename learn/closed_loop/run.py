@@ -39,7 +39,7 @@ from learn.closed_loop.reconstruction import LineResult, LineScore, reconstruct_
 from learn.closed_loop.recording import log_line
 from learn.closed_loop.report import bar_chart, line_figure, strategy_metrics, table2_markdown
 from learn.closed_loop.strategies import make_strategy, strategy_class
-from plates.builder import check_plate_dir, load_or_build_plate
+from plates.builder import load_or_build_layout, load_or_build_plate
 from plates.corpus import corpus
 from reconstruct.channel import CellErrorModel, confusion_counts, fit
 from reconstruct.decode import LLMDecoder, NoisyChannelDecoder
@@ -66,9 +66,7 @@ def _check_inputs(cfg: ReadAppConfig, plates: list[str] | None = None) -> set[st
     """
     tables = set()
     for pid in cfg.plates if plates is None else plates:
-        if cfg.plate_dir is not None:
-            check_plate_dir(pid, cfg.plate_dir, cfg.twin.window)
-        plate, _ = load_or_build_plate(pid, cfg.plate_dir, cfg.twin.window)
+        plate = load_or_build_layout(pid, cfg.plate_dir, cfg.twin.window)  # its folder checked too
         missing = [j for j in cfg.lines if not 0 <= j < len(plate.lines)]
         if missing:
             raise ValueError(f"lines={list(cfg.lines)}: plate {pid} has lines 0..{len(plate.lines) - 1}, not {missing}")
@@ -225,7 +223,7 @@ def plate_shares(cfg: ReadAppConfig, n: int) -> list[list[str]]:
     """
     cost = {}
     for pid in cfg.plates:
-        plate, _ = load_or_build_plate(pid, cfg.plate_dir, cfg.twin.window)
+        plate = load_or_build_layout(pid, cfg.plate_dir, cfg.twin.window)
         cost[pid] = sum(len(nominal_trajectory(plate, j, cfg.twin.window)) for j in cfg.lines)
     return balanced_shares(cost, n)
 

@@ -113,6 +113,23 @@ def test_the_window_is_recorded_and_a_twin_with_another_window_is_refused(tmp_pa
         load_or_build_plate("w", str(tmp_path / "w"), SensingWindow(width_mm=30.0))
 
 
+def test_the_layout_alone_is_the_plate_with_the_same_checks(tmp_path):
+    """load_or_build_layout: load_or_build_plate's plate without the height map, refused where it is refused."""
+    from plates.builder import corpus_plate, load_or_build_layout, load_or_build_plate
+    from plates.window import SensingWindow
+
+    run(config('plate.lines=["hello world"]', "plate.plate_id=w", "preview=false", "window.step_mm=10"), tmp_path)
+    window = SensingWindow(step_mm=10.0)
+    plate = load_or_build_layout("w", str(tmp_path), window)
+    assert plate_to_dict(plate) == plate_to_dict(load_or_build_plate("w", str(tmp_path), window)[0])
+    assert plate_to_dict(load_or_build_layout("en06", None, SensingWindow())) == plate_to_dict(corpus_plate("en06")[0])
+    with pytest.raises(ValueError, match=r"step_mm: 10.0 in .*plates.json vs 12.0 in this run"):
+        load_or_build_layout("w", str(tmp_path), SensingWindow())
+    (tmp_path / "w" / "heightmap.npz").unlink()
+    with pytest.raises(FileNotFoundError, match="heightmap.npz"):
+        load_or_build_layout("w", str(tmp_path), window)
+
+
 def test_missing_text_file_is_a_clear_error(tmp_path):
     cfg = config(f"plate.text_file={tmp_path / 'nope.txt'}")
     with pytest.raises(FileNotFoundError, match="plate.text_file"):

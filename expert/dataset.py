@@ -55,6 +55,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from common.io import atomic_write_bytes, atomic_write_json, public_mode, sha256, verify_checksums
+from plates.io import plate_from_dict
 
 CODEBASE_VERSION = "v3.0"
 DATA_FILE = "data/chunk-000/file-000.parquet"
@@ -279,6 +280,8 @@ class SplitArrays:
     pose_measured: np.ndarray  # (N, 4, 4) float32
     defects: np.ndarray  # (N, 5) int32
     plate_id: np.ndarray  # (N,) str
+    line: np.ndarray | None = None  # (N,) int64, the line read
+    x_mm: np.ndarray | None = None  # (N,) float64, the location's window centre on the line (P, its episode's)
 
 
 class BrailleDataset:
@@ -298,6 +301,21 @@ class BrailleDataset:
         self.frames = read_table(self.root / DATA_FILE, FRAME_SCHEMA)
         self.episodes = read_table(self.root / EPISODES_FILE, EPISODE_SCHEMA)
 
+    def plates(self) -> dict:
+        """The plates the dataset was collected on, ``{plate_id: Plate}`` (from ``meta/provenance.json``)."""
+        prov = json.loads((self.root / "meta" / "provenance.json").read_text())
+        if not isinstance(prov.get("plates"), dict):
+            raise DatasetError(f"{self.root}: meta/provenance.json names no plates, and the expected grid "
+                               "(train.expected_grid, the cpu profile) is drawn from them; a dataset of "
+                               "braille-collect has them, for another train with train.expected_grid=false")
+        return {pid: plate_from_dict(d) for pid, d in prov["plates"].items()}
+
+    def window_mm(self) -> tuple[float, float]:
+        """The sensing region ``(width, height)`` in mm the images cover (the collection's ``twin.window``)."""
+        prov = json.loads((self.root / "meta" / "provenance.json").read_text())
+        win = prov.get("config", {}).get("twin", {}).get("window", {})
+        return float(win.get("width_mm", 24.5)), float(win.get("height_mm", 15.0))
+
     @property
     def normaliser_s(self) -> np.ndarray:
         """The paper's s: std of Δu* over rejected training frames (6,)."""
@@ -311,6 +329,9 @@ class BrailleDataset:
         t = self.frames.filter(pa.array(mask))
         images = (decode_images(t, str(self.root / DATA_FILE)) if with_images
                   else np.zeros((0, 400, 700), np.uint8))
+        x_of = dict(zip(self.episodes.column("episode_index").to_pylist(), self.episodes.column("x_mm").to_pylist(),
+                        strict=True))
+        episodes = t.column("episode_index").to_pylist()
         return SplitArrays(
             images=images,
             state=np.array(t.column("observation.state").to_pylist(), np.float32).reshape(-1, 6),
@@ -320,6 +341,8 @@ class BrailleDataset:
             pose_measured=np.array(t.column("observation.pose_measured").to_pylist(), np.float32).reshape(-1, 4, 4),
             defects=np.array(t.column("defects").to_pylist(), np.int32).reshape(-1, 5),
             plate_id=np.array(t.column("plate_id").to_pylist()),
+            line=np.array(t.column("line").to_pylist(), np.int64),
+            x_mm=np.array([x_of[e] for e in episodes], np.float64),
         )
 
 

@@ -3,7 +3,8 @@
 Content (plain types and tensors only, so the safe unpickler accepts it): ``format``, ``model``
 (state dict), ``optimizer`` (state dict), ``epoch``, ``best_val_loss``, ``config`` (the resolved
 train config as a dict), ``s`` (the normaliser, list), ``components``, ``input_size``,
-``rng`` (torch CPU RNG state, numpy sampler seed), ``versions``.
+``rng`` (torch CPU RNG state, numpy sampler seed), ``versions``, ``expected_grid`` (the model takes the
+location's expected grid as a second channel; absent in older checkpoints: false).
 """
 
 from __future__ import annotations
@@ -44,9 +45,14 @@ def load(path: str | Path) -> dict:
     return data
 
 
-def check_compatible(data: dict, components: list[str], input_size: list[int], path: str | Path) -> None:
-    """Raise :class:`CheckpointError` if the checkpoint was trained for other components or input size."""
+def check_compatible(data: dict, components: list[str], input_size: list[int], path: str | Path,
+                     expected_grid: bool = False) -> None:
+    """Raise :class:`CheckpointError` if the checkpoint was trained for other components, input size or inputs."""
     if list(data["components"]) != list(components) or list(data["input_size"]) != list(input_size):
         raise CheckpointError(
             f"checkpoint {path}: trained for components {data['components']} at input {data['input_size']}, "
             f"but this run uses {list(components)} at {list(input_size)}")
+    if bool(data.get("expected_grid", False)) != bool(expected_grid):
+        raise CheckpointError(
+            f"checkpoint {path}: trained with train.expected_grid={bool(data.get('expected_grid', False))}, "
+            f"but this run uses train.expected_grid={bool(expected_grid)} (the model's inputs differ)")

@@ -33,6 +33,9 @@ class TrainConfig:
     # inspector found in the image (0: off, the paper's two heads only); the deployed policy has no such head
     aux_defects: float = 0.0
     channels_last: bool = False  # train in channels-last layout (CPU: 1.25–1.8× images/s, benchmarks/learn.py)
+    # the location's expected dot grid as a second input, seen by the correction head's own small branch
+    # (learn.grid, learn.model): the x part of Δu* is not in one image (docs/results.md); false: the paper's model
+    expected_grid: bool = False
 
     def __post_init__(self) -> None:
         if len(self.input_size) != 2 or not all(16 <= v <= 2048 for v in self.input_size):

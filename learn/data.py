@@ -11,6 +11,7 @@ import torch
 from torch.utils.data import Dataset, Sampler
 
 from expert.dataset import POSE_NAMES, BrailleDataset, SplitArrays
+from learn.grid import expected_grid
 from twin.sensor import contrast_map
 
 
@@ -52,9 +53,15 @@ def flip_batch(img: torch.Tensor, du: torch.Tensor, components: list[str], gener
 
 
 class TactileDataset(Dataset):
-    """One split as ``(image (1,h,w), q* (), Δu* (K,))`` samples; images are preprocessed once, up front."""
+    """One split as ``(image (C,h,w), q* (), Δu* (K,))`` samples; images are preprocessed once, up front.
 
-    def __init__(self, arrays: SplitArrays, components: list[str], input_size: tuple[int, int]):
+    With ``plates`` (``{plate_id: Plate}``, :meth:`expert.dataset.BrailleDataset.plates`) each sample has a
+    second channel, its location's expected dot grid (:func:`learn.grid.expected_grid` over the sensing
+    region ``window_mm``; C = 2).
+    """
+
+    def __init__(self, arrays: SplitArrays, components: list[str], input_size: tuple[int, int],
+                 plates: dict | None = None, window_mm: tuple[float, float] = (24.5, 15.0)):
         unknown = [c for c in components if c not in POSE_NAMES]
         if unknown:
             raise ValueError(f"train.components: unknown {unknown}; allowed {POSE_NAMES}")
@@ -62,6 +69,9 @@ class TactileDataset(Dataset):
         self.images = torch.from_numpy(np.stack([preprocess(im, input_size) for im in arrays.images])
                                        if len(arrays.images) else np.zeros((0, 1, input_size[1], input_size[0]),
                                                                            np.float32))
+        if plates is not None:
+            self.images = torch.cat([self.images, torch.from_numpy(location_grids(arrays, plates, input_size,
+                                                                                        window_mm))], 1)
         self.quality = torch.from_numpy(arrays.quality.astype(np.float32))
         self.action = torch.from_numpy(arrays.action[:, cols].astype(np.float32))
         self.defects = torch.from_numpy((np.asarray(arrays.defects) > 0).astype(np.float32))  # (N, 5) present?
@@ -74,9 +84,31 @@ class TactileDataset(Dataset):
         return self.images[i], self.quality[i], self.action[i]
 
     @classmethod
-    def from_path(cls, path: str, split: str, components: list[str], input_size: tuple[int, int]) -> TactileDataset:
-        """Load a split of an exported dataset."""
-        return cls(BrailleDataset(path).split(split), components, input_size)
+    def from_path(cls, path: str, split: str, components: list[str], input_size: tuple[int, int],
+                  grid: bool = False) -> TactileDataset:
+        """Load a split of an exported dataset (``grid``: with the expected grid channel)."""
+        ds = BrailleDataset(path)
+        return cls(ds.split(split), components, input_size, ds.plates() if grid else None, ds.window_mm())
+
+
+def location_grids(arrays: SplitArrays, plates: dict, input_size: tuple[int, int],
+                   window_mm: tuple[float, float] = (24.5, 15.0)) -> np.ndarray:
+    """``(N, 1, h, w)``: each frame's expected grid at its location (one drawing per plate, line and window)."""
+    w, h = input_size
+    out = np.zeros((len(arrays.quality), 1, h, w), np.float32)
+    if not len(out):
+        return out
+    if arrays.line is None or arrays.x_mm is None:
+        raise ValueError("the expected grid needs each frame's line and window (SplitArrays.line, .x_mm)")
+    missing = sorted(set(arrays.plate_id.tolist()) - set(plates))
+    if missing:
+        raise ValueError(f"the expected grid: no plate {missing} among the dataset's plates {sorted(plates)}")
+    drawn: dict[tuple, np.ndarray] = {}
+    for i, key in enumerate(zip(arrays.plate_id.tolist(), arrays.line.tolist(), arrays.x_mm.tolist(), strict=True)):
+        if key not in drawn:
+            drawn[key] = expected_grid(plates[key[0]], int(key[1]), float(key[2]), input_size, window_mm)
+        out[i, 0] = drawn[key]
+    return out
 
 
 class GroupBalancedSampler(Sampler[list[int]]):

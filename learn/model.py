@@ -7,6 +7,16 @@ Shapes (B = batch, H × W = the configured input size, K = number of corrected c
       → quality head:    Linear(512, 256) → ReLU → Linear(256, 1)  → logit (B,);  q̂ = sigmoid(logit) ∈ [0, 1]
       → correction head: Linear(512, 256) → ReLU → Linear(256, K)  → Δû / s (B, K), normalised by s
 
+With ``grid=True`` (the CPU profile) the input has a second channel, the location's expected dot grid
+(:mod:`learn.grid`), and the correction head also sees a small branch of its own on the pair::
+
+    (image, grid) (B, 2, H, W) → 4 × [3 × 3 conv stride 2, batch norm, ReLU] (32, 64, 128, 128 channels)
+      → global average pool → (B, 128);  correction head: Linear(512 + 128, 256) → ReLU → Linear(256, K)
+
+The trunk and the quality head see the image (channel 0) alone, as the paper's. The x part of Δu*
+(the pull towards the window the location asked for) is not in one image; beside the expected grid it
+is the local shift between the two (docs/results.md, "x beside the expected grid").
+
 The first convolution takes one channel: with ImageNet weights it is the average of the RGB
 filters (the paper's choice); otherwise everything is randomly initialised. ImageNet weights
 cannot be downloaded here: they are loaded from a local file or the torch hub cache when present.
@@ -42,11 +52,27 @@ def find_imagenet_weights(pretrained: str | None) -> Path | None:
     return path
 
 
+GRID_FEATURES = 128  # the expected-grid branch's features (module docstring)
+
+
+def grid_branch() -> nn.Sequential:
+    """The correction head's own small CNN on (image, expected grid): (B, 2, H, W) → (B, 128)."""
+    layers, c_in = [], 2
+    for c_out in (32, 64, 128, GRID_FEATURES):
+        layers += [nn.Conv2d(c_in, c_out, 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(c_out),
+                   nn.ReLU(inplace=True)]
+        c_in = c_out
+    return nn.Sequential(*layers, nn.AdaptiveAvgPool2d(1), nn.Flatten())
+
+
 class MultiHeadPolicy(nn.Module):
-    """``forward(image (B,1,H,W)) → (quality logit (B,), normalised correction (B, K))``."""
+    """``forward(x (B,C,H,W)) → (quality logit (B,), normalised correction (B, K))``.
+
+    C is 1 (the tactile image) or, with ``grid=True``, 2 (the image and the location's expected grid).
+    """
 
     def __init__(self, n_components: int = 5, in_channels: int = 1, pretrained: str | None = None, hidden: int = 256,
-                 n_aux: int = 0):
+                 n_aux: int = 0, grid: bool = False):
         super().__init__()
         trunk = torchvision.models.resnet18(weights=None)
         weights = find_imagenet_weights(pretrained)
@@ -67,22 +93,33 @@ class MultiHeadPolicy(nn.Module):
         trunk.fc = nn.Identity()
         self.trunk = trunk
         self.quality = nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 1))
-        self.correction = nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, n_components))
+        self.grid = bool(grid)
+        self.offset = grid_branch() if self.grid else None
+        self.correction = nn.Sequential(nn.Linear(512 + (GRID_FEATURES if self.grid else 0), hidden),
+                                        nn.ReLU(inplace=True), nn.Linear(hidden, n_components))
         # training only: a head on what the twin knows and an expert cannot see (see forward_train); the
         # deployed policy is built without it (learn.closed_loop.policy drops its weights)
         self.aux = (nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, n_aux))
                     if n_aux else None)
 
-    def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Quality logits (B,) and normalised corrections (B, K)."""
-        features = self.trunk(image)  # (B, 512)
-        return self.quality(features).squeeze(-1), self.correction(features)
+    def _heads_in(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The trunk's features (B, 512) and the correction head's input (B, 512 [+ 128])."""
+        if self.offset is None:
+            features = self.trunk(x)
+            return features, features
+        features = self.trunk(x[:, :1])  # the image alone
+        return features, torch.cat([features, self.offset(x)], 1)
 
-    def forward_train(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Quality logits (B,) and normalised corrections (B, K)."""
+        features, corr_in = self._heads_in(x)
+        return self.quality(features).squeeze(-1), self.correction(corr_in)
+
+    def forward_train(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """As :meth:`forward`, plus the auxiliary head's logits (B, n_aux) (``None`` without one)."""
-        features = self.trunk(image)
+        features, corr_in = self._heads_in(x)
         aux = self.aux(features) if self.aux is not None else None
-        return self.quality(features).squeeze(-1), self.correction(features), aux
+        return self.quality(features).squeeze(-1), self.correction(corr_in), aux
 
 
 def deployed_state(state: dict) -> dict:

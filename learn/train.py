@@ -143,14 +143,16 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     device = resolve_device(cfg.device)
     ds = BrailleDataset(app.dataset)
     size = (int(cfg.input_size[0]), int(cfg.input_size[1]))
-    data = {split: TactileDataset(ds.split(split), list(cfg.components), size)
+    plates = ds.plates() if cfg.expected_grid else None  # the expected grid's second channel (learn.grid)
+    data = {split: TactileDataset(ds.split(split), list(cfg.components), size, plates, ds.window_mm())
             for split in ("train", "validation", "test") if split in ds.info["splits"]}
     if "train" not in data or len(data["train"]) == 0:
         raise ValueError(f"dataset={app.dataset}: no training frames")
     s_np = normaliser(ds, list(cfg.components))
     s = torch.from_numpy(s_np).to(device)
     n_aux = len(DEFECT_NAMES) if cfg.aux_defects > 0 else 0
-    model = MultiHeadPolicy(len(cfg.components), pretrained=cfg.pretrained, n_aux=n_aux).to(device)
+    model = MultiHeadPolicy(len(cfg.components), pretrained=cfg.pretrained, n_aux=n_aux,
+                            grid=cfg.expected_grid).to(device)
     layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=layout)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -158,12 +160,12 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     history: list[dict] = []
     if app.resume and app.finetune:  # the weights only: a new run on this dataset, losses its own
         ck = checkpoint.load(app.resume)
-        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume)
+        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid)
         model.load_state_dict(ck["model"])
         log.info("fine-tuning from the weights of %s (a new run: epoch 1, its own best)", app.resume)
     elif app.resume:
         ck = checkpoint.load(app.resume)
-        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume)
+        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         torch.set_rng_state(ck["rng"]["torch"])
@@ -182,7 +184,8 @@ def train(app: TrainAppConfig, out: Path) -> dict:
         recorder = rr.RecordingStream("braille-twin", recording_id=f"train-{app.seed}")
         recorder.save(out / "train.rrd")
     meta = {"config": asdict(cfg), "s": s_np.tolist(), "components": list(cfg.components),
-            "input_size": list(cfg.input_size), "versions": {"torch": str(torch.__version__),
+            "input_size": list(cfg.input_size), "expected_grid": bool(cfg.expected_grid),
+            "window_mm": list(ds.window_mm()), "versions": {"torch": str(torch.__version__),
                                                               "python": platform.python_version()},
             "pretrained": model.pretrained, "dataset": str(app.dataset), "dataset_id": ds_id, "seed": app.seed,
             "finetuned_from": str(app.resume) if app.resume and app.finetune else None}

@@ -4,7 +4,7 @@
     .venv/bin/python scripts/table1_levers.py diagnose outputs/pipeline/collect/dataset \
         --policy outputs/pipeline/train/policy.pt
     .venv/bin/python scripts/table1_levers.py train outputs/pipeline/collect/dataset [--variant dense|binary]
-        [--size 224 128] [--epochs 6] [--lr 2e-4] [--weight 1.0]
+        [--size 224 128] [--epochs 6] [--lr 2e-4] [--weight 1.0] [--seed 0]
 
 ``ceiling``: how much of the quality label an input size keeps. Each test image is resampled to the size
 (INTER_AREA) and back to 700 × 400 (bilinear) and re-inspected with the true pose and the plate's dots —
@@ -25,7 +25,19 @@ AdamW with a cosine schedule, the lowest validation joint loss kept, seed 0), sc
   deformed, not judged; one for spurious blobs; each the share of a 16 × 16-pixel block that the status's
   dots cover), BCE weighted by ``--weight`` — privileged: the deployed policy never has it;
 * ``binary``: a second input channel, the share of each input pixel's source pixels above the inspector's
-  and the reconstruction's threshold 156 (image-only: the same preprocessing could run on the robot).
+  and the reconstruction's threshold 156 (image-only: the same preprocessing could run on the robot);
+* ``template``: a second input channel, the location's *expected* dot grid: every dot position (raised or
+  not) of the target line's cells drawn as a disc of the dot's radius where it would lie at the location's
+  ideal pose — what the reader knows without reading (the line's cells and the standard's geometry, the
+  window it asked for), not the text. The x part of Δu* is the pull towards the asked-for window, which
+  one image cannot show; beside the expected grid, an x offset is the local shift between the two.
+* ``late``: the same expected grid, seen by the correction head only: the trunk takes the image alone (as
+  the paper's), and a small branch compares its layer-2 features (stride 8) with the grid average-pooled
+  to that stride (two 3 × 3 convolutions, global average pool: 128 features beside the trunk's 512 for
+  the correction head); the quality head sees the trunk's features only.
+* ``stem``: the same grid, seen by a small CNN of the correction head's own on the input pair (image, expected
+  grid) at the input's resolution — :class:`learn.model.MultiHeadPolicy` with ``grid=True``, what the CPU
+  profile trains (``train.expected_grid``); the trunk and the quality head see the image alone.
 
 Prints one JSON line. Results: docs/results.md, "Levers measured towards the paper's Table I".
 """
@@ -45,12 +57,11 @@ import torch.nn.functional as F  # noqa: N812 - the usual alias
 from torch import nn
 
 from expert.dataset import DATA_FILE, DEFECT_NAMES, BrailleDataset, decode_images
-from learn.data import GroupBalancedSampler, TactileDataset, flip_batch
+from learn.data import GroupBalancedSampler, TactileDataset, flip_batch, location_grids
 from learn.loss import multi_head_loss
 from learn.metrics import precision_recall, table1
 from learn.model import MultiHeadPolicy
 from learn.train import normaliser, predict
-from plates.io import plate_from_dict
 from twin.inspector import Inspector
 
 STATUSES = ("ok", "missing", "incomplete", "merged", "deformed", "not_judged", "spurious")
@@ -65,15 +76,10 @@ def _split_rows(ds: BrailleDataset, split: str):
             np.array(t.column("quality").to_pylist()) > 0.5)
 
 
-def _plates(ds: BrailleDataset) -> dict:
-    prov = json.loads((ds.root / "meta" / "provenance.json").read_text())
-    return {k: plate_from_dict(v) for k, v in prov["plates"].items()}
-
-
 def ceiling(path: str) -> dict:
     """The inspector's agreement with q* on test images resampled to each input size and back."""
     ds = BrailleDataset(path)
-    plates, insp = _plates(ds), Inspector()
+    plates, insp = ds.plates(), Inspector()
     imgs, T, lines, pids, q = _split_rows(ds, "test")
     out = {}
     for w, h in [(700, 400), (448, 256), (350, 200), (224, 128), (160, 96)]:
@@ -120,7 +126,7 @@ def diagnose(path: str, policy: str) -> dict:
 
 def dense_targets(ds: BrailleDataset, split: str, size: tuple[int, int]) -> torch.Tensor:
     """(N, 7, h/16, w/16): the share of each 16 × 16 block of the input covered by dots of each status."""
-    plates, insp = _plates(ds), Inspector()
+    plates, insp = ds.plates(), Inspector()
     imgs, T, lines, pids, _q = _split_rows(ds, split)
     w, h = size
     sx, sy = w / insp.W, h / insp.H
@@ -145,23 +151,52 @@ def dense_targets(ds: BrailleDataset, split: str, size: tuple[int, int]) -> torc
 class DensePolicy(MultiHeadPolicy):
     """The policy plus a training-only dense head on layer 3 (``forward`` is the deployed policy's)."""
 
-    def __init__(self, in_channels: int):
-        super().__init__(len(COMPONENTS), in_channels=in_channels, pretrained=None)
+    def __init__(self, in_channels: int, grid: bool = False):
+        super().__init__(len(COMPONENTS), in_channels=in_channels, pretrained=None, grid=grid)
         self.dense = nn.Sequential(nn.Conv2d(256, 64, 3, padding=1), nn.ReLU(inplace=True),
                                    nn.Conv2d(64, len(STATUSES), 1))
 
     def forward_dense(self, x: torch.Tensor):
         """Quality logits, normalised corrections and the dense head's logits (B, 7, h/16, w/16)."""
+        if self.grid:  # the library's expected-grid policy (variant stem): no dense head
+            return (*self.forward(x), None)
         t = self.trunk
         x3 = t.layer3(t.layer2(t.layer1(t.maxpool(t.relu(t.bn1(t.conv1(x)))))))
         f = torch.flatten(t.avgpool(t.layer4(x3)), 1)
         return self.quality(f).squeeze(-1), self.correction(f), self.dense(x3)
 
 
-def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, lr: float, weight: float) -> dict:
+class LatePolicy(DensePolicy):
+    """:class:`DensePolicy` whose correction head also sees a branch comparing layer 2 with the expected grid."""
+
+    def __init__(self):
+        super().__init__(1)
+        self.offset = nn.Sequential(nn.Conv2d(129, 128, 3, padding=1), nn.ReLU(inplace=True),
+                                    nn.Conv2d(128, 128, 3, stride=2, padding=1), nn.ReLU(inplace=True),
+                                    nn.AdaptiveAvgPool2d(1), nn.Flatten())
+        self.correction = nn.Sequential(nn.Linear(512 + 128, 256), nn.ReLU(inplace=True),
+                                        nn.Linear(256, len(COMPONENTS)))
+
+    def forward(self, x: torch.Tensor):
+        """Quality logits and normalised corrections of (image, expected grid) inputs (B, 2, h, w)."""
+        q, c, _ = self.forward_dense(x)
+        return q, c
+
+    def forward_dense(self, x: torch.Tensor):
+        """As :meth:`forward`, and ``None`` for the dense head this variant does not train."""
+        t, image, grid = self.trunk, x[:, :1], x[:, 1:]
+        x2 = t.layer2(t.layer1(t.maxpool(t.relu(t.bn1(t.conv1(image))))))
+        f = torch.flatten(t.avgpool(t.layer4(t.layer3(x2))), 1)
+        g = F.adaptive_avg_pool2d(grid, x2.shape[-2:])
+        o = self.offset(torch.cat([x2, g], 1))
+        return self.quality(f).squeeze(-1), self.correction(torch.cat([f, o], 1)), None
+
+
+def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, lr: float, weight: float,
+                  seed: int = 0) -> dict:
     """Train one variant with the CPU profile's recipe and score it on the test split (module docstring)."""
     t0 = time.perf_counter()
-    torch.manual_seed(0)
+    torch.manual_seed(seed)
     ds = BrailleDataset(path)
     arrays = {s: ds.split(s) for s in ("train", "validation", "test")}
     data = {s: TactileDataset(a, COMPONENTS, size) for s, a in arrays.items()}
@@ -170,14 +205,20 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
             b = np.stack([cv2.resize((im > THRESHOLD).astype(np.float32), size, interpolation=cv2.INTER_AREA)
                           for im in arrays[s].images])[:, None]
             d.images = torch.cat([d.images, torch.from_numpy(b)], 1)
+    if variant in ("template", "late", "stem"):
+        plates = ds.plates()
+        for s, d in data.items():
+            d.images = torch.cat([d.images, torch.from_numpy(location_grids(arrays[s], plates, size))], 1)
     targets = dense_targets(ds, "train", size) if variant == "dense" else None
-    model = DensePolicy(2 if variant == "binary" else 1).to(memory_format=torch.channels_last)
+    model = (LatePolicy() if variant == "late" else DensePolicy(1, grid=True) if variant == "stem"
+             else DensePolicy(2 if variant in ("binary", "template") else 1))
+    model = model.to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
     s_np = normaliser(ds, COMPONENTS)
     s = torch.from_numpy(s_np)
     tr, val = data["train"], data["validation"]
-    sampler = GroupBalancedSampler(tr.quality.numpy(), tr.groups, 16, 0)
-    flips = torch.Generator().manual_seed(0)
+    sampler = GroupBalancedSampler(tr.quality.numpy(), tr.groups, 16, seed)
+    flips = torch.Generator().manual_seed(seed)
     best, best_state, best_epoch = math.inf, None, 0
     for epoch in range(epochs):
         model.train()
@@ -217,11 +258,11 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
     test = data["test"]
     q_hat, du_hat = predict(model, test, s_np, "cpu")
     r = table1(q_hat, test.quality.numpy(), du_hat, test.action.numpy(), COMPONENTS, 0.8)
-    return {"variant": variant, "size": list(size), "epochs": epochs, "lr": lr, "weight": weight,
+    return {"variant": variant, "size": list(size), "epochs": epochs, "lr": lr, "weight": weight, "seed": seed,
             "best_epoch": best_epoch, "train_images": len(tr), "quality_f1": r["quality_f1"],
             "quality_error": r["quality_error"], "roc_auc": r["quality_pr"]["roc_auc"], "pos_mae_mm": r["pos_mae_mm"],
             "roll_mae_deg": r["roll_mae_deg"], "pitch_mae_deg": r["pitch_mae_deg"], "mean_r2": r["mean_r2"],
-            "seconds": round(time.perf_counter() - t0)}
+            "r2": {c: v["r2"] for c, v in r["per_component"].items()}, "seconds": round(time.perf_counter() - t0)}
 
 
 def main() -> None:
@@ -229,11 +270,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("what", choices=["ceiling", "diagnose", "train"])
     p.add_argument("dataset")
-    p.add_argument("--variant", choices=["baseline", "dense", "binary"], default="baseline")
+    p.add_argument("--variant", choices=["baseline", "dense", "binary", "template", "late", "stem"], default="baseline")
     p.add_argument("--size", type=int, nargs=2, default=[224, 128])
     p.add_argument("--epochs", type=int, default=6)
     p.add_argument("--lr", type=float, default=2e-4)
     p.add_argument("--weight", type=float, default=1.0)
+    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--policy", default="outputs/pipeline/train/policy.pt", help="diagnose: the checkpoint")
     a = p.parse_args()
     if a.size[0] % 16 or a.size[1] % 16:
@@ -243,7 +285,7 @@ def main() -> None:
     elif a.what == "diagnose":
         result = diagnose(a.dataset, a.policy)
     else:
-        result = train_variant(a.dataset, a.variant, tuple(a.size), a.epochs, a.lr, a.weight)
+        result = train_variant(a.dataset, a.variant, tuple(a.size), a.epochs, a.lr, a.weight, a.seed)
     print(json.dumps(result))
 
 

@@ -9,6 +9,11 @@ closed loop can batch its lines without changing a single press.
 For speed the evaluation network is the trained one with each batch norm folded into its convolution
 (``torch.fx.experimental.optimization.fuse``, exact up to float rounding) in channels-last layout:
 ≈ 16 ms per image on one core at 224 × 128, against 23 ms unfused.
+
+A checkpoint trained with ``train.expected_grid`` takes each image's location too
+(:class:`learn.closed_loop.strategies.Location`: the nominal plate, the line, the ideal pose the
+reader asked for): its expected dot grid (:mod:`learn.grid`, drawn once per location and kept) is the
+second channel, over the sensing region the checkpoint was trained on.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import torch
 from torch.fx.experimental.optimization import fuse
 
 from learn.data import preprocess
+from learn.grid import expected_grid
 from learn.model import MultiHeadPolicy, deployed_state
 
 COMPONENT_INDEX = {"x_mm": 0, "y_mm": 1, "z_mm": 2, "roll_deg": 3, "pitch_deg": 4, "yaw_deg": 5}
@@ -34,25 +40,46 @@ class Policy:
         self.s = np.asarray(ck["s"], np.float32)
         self.batch_size = int(batch_size)
         self.device = torch.device(device)
-        model = MultiHeadPolicy(len(self.components), pretrained=None).eval()
+        self.grid = bool(ck.get("expected_grid", False))
+        self.window_mm = tuple(float(v) for v in ck.get("window_mm", (24.5, 15.0)))
+        self._grids: dict[tuple, tuple] = {}
+        model = MultiHeadPolicy(len(self.components), pretrained=None, grid=self.grid).eval()
         model.load_state_dict(deployed_state(ck["model"]))  # the image in, (q̂, Δû) out: no privileged head
         self.model = fuse(model).to(self.device, memory_format=torch.channels_last)
         self._index = [COMPONENT_INDEX[c] for c in self.components]
 
-    def __call__(self, image: np.ndarray) -> tuple[float, np.ndarray]:
+    def __call__(self, image: np.ndarray, location=None) -> tuple[float, np.ndarray]:
         """``(q̂, Δû (6,) mm/deg)`` for one ``(H, W)`` uint8 tactile image (components not learned are 0)."""
-        return self.batch([image])[0]
+        return self.batch([image], None if location is None else [location])[0]
 
-    def batch(self, images: list[np.ndarray]) -> list[tuple[float, np.ndarray]]:
-        """``(q̂, Δû)`` for each image, evaluated ``batch_size`` at a time (see the module docstring)."""
+    def expected_grid(self, location) -> np.ndarray:
+        """The expected grid of a :class:`~learn.closed_loop.strategies.Location` at the input size (kept)."""
+        x_mm = float(location.ideal_T_PS[0, 3])  # the window's centre on the line, in P
+        key = (id(location.plate), int(location.line), x_mm)
+        got = self._grids.get(key)
+        if got is None:  # kept with its plate, so that the plate's id stays its own
+            got = self._grids[key] = (location.plate, expected_grid(location.plate, int(location.line), x_mm,
+                                                                    self.input_size, self.window_mm))
+        return got[1]
+
+    def batch(self, images: list[np.ndarray], locations: list | None = None) -> list[tuple[float, np.ndarray]]:
+        """``(q̂, Δû)`` for each image, evaluated ``batch_size`` at a time (see the module docstring).
+
+        ``locations`` (one per image) are needed by a checkpoint trained with the expected grid.
+        """
+        if self.grid and (locations is None or len(locations) != len(images)):
+            raise ValueError("this policy was trained with train.expected_grid: it needs each image's location "
+                             f"({len(images)} images, {None if locations is None else len(locations)} locations)")
         w, h = self.input_size
         out: list[tuple[float, np.ndarray]] = []
         B = self.batch_size
         for start in range(0, len(images), B):
             chunk = images[start:start + B]
-            x = np.zeros((B, 1, h, w), np.float32)
+            x = np.zeros((B, 2 if self.grid else 1, h, w), np.float32)
             for i, im in enumerate(chunk):
-                x[i] = preprocess(im, self.input_size)
+                x[i, :1] = preprocess(im, self.input_size)
+                if self.grid:
+                    x[i, 1] = self.expected_grid(locations[start + i])
             with torch.no_grad():
                 xt = torch.from_numpy(x).to(self.device).contiguous(memory_format=torch.channels_last)
                 q_logit, pred = self.model(xt)

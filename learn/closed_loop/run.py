@@ -296,7 +296,11 @@ def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
         tables |= _check_inputs(_fit_config(cfg))
     model = CellErrorModel.load(Path(cfg.decode.error_model)) if noisy and not learn else None
     if any(strategy_class(s).needs_policy for s in cfg.strategies):
-        checkpoint.load(cfg.policy)  # a missing or bad checkpoint fails here, before any worker starts
+        ck = checkpoint.load(cfg.policy)  # a missing or bad checkpoint fails here, before any worker starts
+        win = [cfg.twin.window.width_mm, cfg.twin.window.height_mm]
+        if ck.get("expected_grid") and [float(v) for v in ck.get("window_mm", win)] != [float(v) for v in win]:
+            raise ValueError(f"twin.window: {win[0]} × {win[1]} mm, but policy={cfg.policy} was trained with the "
+                             f"expected grid over {ck['window_mm'][0]} × {ck['window_mm'][1]} mm images")
     llm = LLMDecoder(cfg.llm) if cfg.llm.base_url else None
     claim(out, "read", read_fingerprint(cfg), cfg.overwrite)  # a reading is redone whole, never mixed with another
     shutil.rmtree(out / PARTS, ignore_errors=True)  # a killed run's parts

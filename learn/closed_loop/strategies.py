@@ -71,8 +71,8 @@ class Strategy:
         return t_max
 
     def assess(self, world: TwinWorld, press: PressResult, loc: Location) -> tuple[float, np.ndarray]:
-        """``(q̂, Δû)`` of a press: the policy on its tactile image."""
-        return self.policy(press.frame.image)
+        """``(q̂, Δû)`` of a press: the policy on its tactile image (and its location, where the policy takes it)."""
+        return policy_answers(self.policy, [press.frame.image], [loc])[0]
 
     def step(self, du: np.ndarray) -> np.ndarray:
         """The part of Δû (6,) to add to the command before the next press (bounded by the loop)."""
@@ -90,8 +90,15 @@ class Strategy:
         return ("policy", id(self.policy)) if self.judged_by_policy else ("strategy", id(self))
 
 
-def policy_answers(policy: PolicyFn, images: list[np.ndarray]) -> list[tuple[float, np.ndarray]]:
-    """A policy on many images: its ``batch`` where it has one, else image by image."""
+def policy_answers(policy: PolicyFn, images: list[np.ndarray], locations: list[Location] | None = None
+                   ) -> list[tuple[float, np.ndarray]]:
+    """A policy on many images: its ``batch`` where it has one, else image by image.
+
+    A policy that takes each image's location (``Policy.grid``: trained with the expected grid) gets
+    ``locations`` too.
+    """
+    if getattr(policy, "grid", False):
+        return list(policy.batch(images, locations))
     batch = getattr(policy, "batch", None)
     return list(batch(images)) if batch is not None else [policy(im) for im in images]
 
@@ -99,7 +106,7 @@ def policy_answers(policy: PolicyFn, images: list[np.ndarray]) -> list[tuple[flo
 def judge(strategy: Strategy, queries: list) -> list[tuple[float, np.ndarray]]:
     """``(q̂, Δû)`` of each query (:class:`learn.closed_loop.loop.Query`) by ``strategy``."""
     if strategy.judged_by_policy:
-        return policy_answers(strategy.policy, [q.press.frame.image for q in queries])
+        return policy_answers(strategy.policy, [q.press.frame.image for q in queries], [q.loc for q in queries])
     return [strategy.assess(q.world, q.press, q.loc) for q in queries]
 
 

@@ -29,7 +29,7 @@ def test_dense_targets_are_the_inspectors_verdicts(levers, quick_dataset):
     imgs, T, lines, pids, q = levers._split_rows(ds, "train")
     assert maps.shape == (len(imgs), len(levers.STATUSES), 128 // 16, 224 // 16)
     assert maps.min() >= 0 and maps.max() <= 1
-    plates = levers._plates(ds)
+    plates = ds.plates()
     insp = Inspector()
     defect_channels = [levers.STATUSES.index(s) for s in ("missing", "incomplete", "merged", "deformed", "spurious")]
     ok = levers.STATUSES.index("ok")

@@ -7,6 +7,8 @@ from common.app import to_object
 from learn.config import TrainAppConfig
 from learn.train import train
 
+NO_GRID = "train.expected_grid=false"  # the synthetic dataset has no plates to draw the expected grid from
+
 
 def train_config(*overrides) -> TrainAppConfig:
     with initialize_config_module(config_module="conf", version_base="1.3"):
@@ -25,12 +27,24 @@ def test_profiles_and_validation():
         train_config("train.schedule=step")
     assert train_config().train.flip_augment and not paper.flip_augment  # CPU profile mirrors, the paper's not
     assert train_config().train.channels_last and not paper.channels_last  # the CPU profile's faster layout
+    assert train_config().train.expected_grid and not paper.expected_grid  # the paper's model sees the image only
+
+
+def test_the_expected_grid_needs_the_dataset_s_plates(synthetic_dataset, tmp_path):
+    """A dataset whose provenance has no plates cannot draw the grid: a clear error before training."""
+    from expert.dataset import DatasetError
+
+    cfg = train_config(f"dataset={synthetic_dataset}", "train.epochs=1", "train.input_size=[112,64]",
+                       "progress=false", "train.pretrained=null")
+    with pytest.raises(DatasetError, match="train.expected_grid=false"):
+        train(cfg, tmp_path)
+    assert not (tmp_path / "policy.pt").exists()
 
 
 @pytest.fixture(scope="module")
 def short_run(synthetic_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("train")
-    cfg = train_config(f"dataset={synthetic_dataset}", "train.epochs=2", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
                        "train.batch_size=4", "progress=false", "train.pretrained=null")
     return train(cfg, out), out, cfg
 
@@ -55,12 +69,12 @@ def test_training_writes_everything_and_table1(short_run):
 
 def test_resume_continues_from_the_last_epoch(short_run, synthetic_dataset, tmp_path):
     _, out, _cfg = short_run
-    more = train_config(f"dataset={synthetic_dataset}", "train.epochs=3", "train.input_size=[112,64]",
+    more = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=3", "train.input_size=[112,64]",
                         "train.batch_size=4", "progress=false", "train.pretrained=null", f"resume={out / 'last.pt'}")
     train(more, tmp_path)
     rows = (tmp_path / "curves.csv").read_text().strip().splitlines()
     assert len(rows) == 4 and rows[-1].startswith("3,")  # epochs 1–2 from the checkpoint, then epoch 3
-    wrong = train_config(f"dataset={synthetic_dataset}", "train.input_size=[64,64]", "progress=false",
+    wrong = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.input_size=[64,64]", "progress=false",
                          f"resume={out / 'last.pt'}")
     from learn.checkpoint import CheckpointError
 
@@ -75,7 +89,7 @@ def test_resume_refuses_another_dataset_unless_fine_tuning(short_run, tmp_path):
 
     _, out, _ = short_run
     other = make_dataset(tmp_path / "other", seed=5)
-    args = (f"dataset={other}", "train.epochs=3", "train.input_size=[112,64]", "train.batch_size=4",
+    args = (f"dataset={other}", NO_GRID, "train.epochs=3", "train.input_size=[112,64]", "train.batch_size=4",
             "progress=false", "train.pretrained=null", "record=false", f"resume={out / 'last.pt'}")
     with pytest.raises(CheckpointError, match=r"other data.*dataset: checkpoint .*finetune=true"):
         train(train_config(*args), tmp_path / "a")
@@ -93,7 +107,7 @@ def test_training_into_another_runs_folder_stops(short_run, synthetic_dataset):
     from common.stamp import RunMismatchError
 
     _, out, _ = short_run
-    cfg = train_config(f"dataset={synthetic_dataset}", "train.epochs=2", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
                        "train.batch_size=4", "progress=false", "train.pretrained=null", "seed=7")
     with pytest.raises(RunMismatchError, match="seed: 0 → 7"):
         train(cfg, out)
@@ -109,7 +123,7 @@ def test_nan_loss_stops_with_the_batch_named(synthetic_dataset, tmp_path, monkey
         return total * float("nan"), lq, lu
 
     monkeypatch.setattr(lt, "multi_head_loss", poisoned)
-    cfg = train_config(f"dataset={synthetic_dataset}", "train.epochs=1", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=1", "train.input_size=[112,64]",
                        "progress=false", "record=false", "train.pretrained=null")
     with pytest.raises(FloatingPointError, match=r"epoch 1, batch 0 \(frames"):
         train(cfg, tmp_path)
@@ -118,7 +132,7 @@ def test_nan_loss_stops_with_the_batch_named(synthetic_dataset, tmp_path, monkey
 def test_cosine_schedule_decays_the_learning_rate_per_batch(synthetic_dataset, tmp_path):
     import math
 
-    cfg = train_config(f"dataset={synthetic_dataset}", "train.epochs=2", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
                        "train.batch_size=4", "progress=false", "train.pretrained=null", "record=false",
                        "train.schedule=cosine", "train.lr=1e-3")
     train(cfg, tmp_path)
@@ -144,7 +158,7 @@ def test_privileged_defect_head_trains_the_trunk_and_is_not_deployed(short_run, 
     from learn.closed_loop.policy import Policy
 
     _, out, _ = short_run
-    cfg = train_config(f"dataset={synthetic_dataset}", "train.epochs=2", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
                        "train.batch_size=4", "progress=false", "train.pretrained=null", "record=false",
                        "train.aux_defects=1.0")
     train(cfg, tmp_path)
@@ -165,7 +179,7 @@ def test_channels_last_training_runs_and_its_checkpoint_reads_as_usual(synthetic
     from learn import checkpoint
     from learn.closed_loop.policy import Policy
 
-    cfg = train_config(f"dataset={synthetic_dataset}", "train.epochs=1", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=1", "train.input_size=[112,64]",
                        "train.batch_size=4", "progress=false", "train.pretrained=null", "record=false",
                        "train.channels_last=true")
     result = train(cfg, tmp_path)

@@ -10,8 +10,8 @@ Shapes (B = batch, H × W = the configured input size, K = number of corrected c
 With ``grid=True`` (the CPU profile) the input has a second channel, the location's expected dot grid
 (:mod:`learn.grid`), and the correction head also sees a small branch of its own on the pair::
 
-    (image, grid) (B, 2, H, W) → 4 × [3 × 3 conv stride 2, batch norm, ReLU] (32, 64, 128, 128 channels)
-      → global average pool → (B, 128);  correction head: Linear(512 + 128, 256) → ReLU → Linear(256, K)
+    (image, grid) (B, 2, H, W) → [5 × 5 conv stride 4, BN, ReLU] (32) → 2 × [3 × 3 conv stride 2, BN, ReLU]
+      (64, 128) → global average pool → (B, 128);  correction head: Linear(512 + 128, 256) → ReLU → Linear(256, K)
 
 The trunk and the quality head see the image (channel 0) alone, as the paper's. The x part of Δu*
 (the pull towards the window the location asked for) is not in one image; beside the expected grid it
@@ -58,8 +58,8 @@ GRID_FEATURES = 128  # the expected-grid branch's features (module docstring)
 def grid_branch() -> nn.Sequential:
     """The correction head's own small CNN on (image, expected grid): (B, 2, H, W) → (B, 128)."""
     layers, c_in = [], 2
-    for c_out in (32, 64, 128, GRID_FEATURES):
-        layers += [nn.Conv2d(c_in, c_out, 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(c_out),
+    for c_out, k, stride in ((32, 5, 4), (64, 3, 2), (GRID_FEATURES, 3, 2)):  # stride 4 first: cheap at full size
+        layers += [nn.Conv2d(c_in, c_out, k, stride=stride, padding=k // 2, bias=False), nn.BatchNorm2d(c_out),
                    nn.ReLU(inplace=True)]
         c_in = c_out
     return nn.Sequential(*layers, nn.AdaptiveAvgPool2d(1), nn.Flatten())

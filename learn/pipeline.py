@@ -29,6 +29,7 @@ from common.stamp import RunMismatchError, check, claim, clear, fingerprint, rea
 from expert.config import CollectAppConfig
 from learn.closed_loop.config import ReadAppConfig
 from learn.config import TrainAppConfig
+from plates.builder import plates_finished
 from plates.config import PlatesAppConfig
 from reconstruct.cli import DecodeAppConfig
 from twin.perturbation import PerturbationConfig
@@ -111,7 +112,7 @@ def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
     timings = json.loads(timings_path.read_text()) if timings_path.is_file() else {}
     dirs = {s: root / s for s in STAGES[:-1]}
     finished = {
-        "plates": (dirs["plates"] / "plates.json").is_file(),
+        "plates": plates_finished(dirs["plates"], list(cfg.plate_ids)),  # an interrupted run lists some only
         "collect": (dirs["collect"] / "summary.json").is_file(),
         "train": (dirs["train"] / "table1.json").is_file(),
         "read": (dirs["read"] / "table2.json").is_file(),

@@ -149,6 +149,8 @@ def run(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
     entry records the config its plate was built with: asking again for a plate with the same config
     keeps it (nothing is rebuilt); with another config the run stops before building anything and
     names the plate and the fields that differ, unless ``overwrite=true`` (that plate is rebuilt).
+    The index is rewritten (atomically) after each plate, so a run that is interrupted keeps every
+    plate it finished, listed, and a rerun builds only the rest.
 
     Raises:
         RunMismatchError: a requested plate exists in ``out_dir`` built with another (or no recorded) config.
@@ -182,8 +184,24 @@ def run(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
                                                            "config_hash": config_hash(stamps[req.plate_id]),
                                                            "config": stamps[req.plate_id]}
         bar.set_postfix(plate=plate.plate_id, dots=len(plate.dot_centres()))
-    atomic_write_json(index_path, existing | index, sort_keys=False)
+        # the index after every plate: an interrupted run keeps (and a rerun skips) the plates it finished
+        atomic_write_json(index_path, existing | index, sort_keys=False)
+    if not todo:
+        atomic_write_json(index_path, existing | index, sort_keys=False)
     return index
+
+
+def plates_finished(out_dir: str | Path, plate_ids: list[str]) -> bool:
+    """Whether ``out_dir``'s ``plates.json`` lists every one of ``plate_ids`` and holds its folder.
+
+    A run that was interrupted lists the plates it finished only (:func:`run`), so this is how a caller
+    (the pipeline's plates stage) tells a finished folder from one to resume.
+    """
+    index_path = Path(out_dir) / "plates.json"
+    if not index_path.is_file():
+        return False
+    index = json.loads(index_path.read_text(encoding="utf-8"))
+    return all(pid in index and (Path(out_dir) / pid).is_dir() for pid in plate_ids)
 
 
 @lru_cache(maxsize=2)

@@ -153,3 +153,30 @@ def test_console_entry_point_runs_as_a_module(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "plates", "plate.language=de", f"hydra.run.dir={tmp_path / 'h2'}"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "plate.language='de'" in bad.stderr
+
+
+def test_an_interrupted_run_keeps_the_plates_it_finished_and_a_rerun_builds_the_rest(tmp_path, monkeypatch):
+    """plates.json is rewritten after each plate: a kill after the first leaves it listed, complete, kept."""
+    import plates.builder as builder
+
+    cfg = config("corpus.ids=[en06,zh06,en07]", "preview=false")
+    real, built = builder.build_plate, []
+
+    def killed_after_one(req, pc):
+        if built:
+            raise KeyboardInterrupt
+        built.append(req.plate_id)
+        return real(req, pc)
+
+    monkeypatch.setattr(builder, "build_plate", killed_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        run(cfg, tmp_path)
+    index = json.loads((tmp_path / "plates.json").read_text(encoding="utf-8"))
+    assert list(index) == ["en06"] and load_plate(tmp_path / "en06").plate_id == "en06"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["en06", "plates.json"]  # nothing half-written
+    ids = ["en06", "zh06", "en07"]
+    assert builder.plates_finished(tmp_path, ["en06"]) and not builder.plates_finished(tmp_path, ids)
+    rebuilt = []
+    monkeypatch.setattr(builder, "build_plate", lambda req, pc: rebuilt.append(req.plate_id) or real(req, pc))
+    assert list(run(cfg, tmp_path)) == ids and rebuilt == ["zh06", "en07"]
+    assert builder.plates_finished(tmp_path, ids)  # what the pipeline's plates stage asks before skipping

@@ -12,7 +12,8 @@ what a classifier that knew where the dots are could read at that size.
 
 ``diagnose``: a trained checkpoint's quality head on the training and the test split — ROC AUC (does
 it fit what it was trained on?), false acceptances and rejections at τq = 0.8, and which defects the
-images it wrongly accepts carry — and its Table I (:func:`learn.metrics.table1`) on each split, so a
+images it wrongly accepts carry —, its correction head's R² per component over the rejected frames of
+each language's plates, and its Table I (:func:`learn.metrics.table1`) on each split, so a
 checkpoint trained on another dataset can be scored on this one's test plates.
 
 ``train``: the CPU profile's recipe (:mod:`learn.train`: group-balanced batches of 16, mirror augmentation,
@@ -100,20 +101,31 @@ def diagnose(path: str, policy: str) -> dict:
     from learn.model import deployed_state
 
     ck = checkpoint.load(policy)
-    model = MultiHeadPolicy(len(ck["components"]), pretrained=None)
+    grid = bool(ck.get("expected_grid", False))
+    model = MultiHeadPolicy(len(ck["components"]), pretrained=None, grid=grid)
     model.load_state_dict(deployed_state(ck["model"]))
     ds = BrailleDataset(path)
+    plates = ds.plates() if grid else None
     out = {}
     for split in ("train", "test"):
         arrays = ds.split(split)
-        data = TactileDataset(arrays, list(ck["components"]), tuple(ck["input_size"]))
+        data = TactileDataset(arrays, list(ck["components"]), tuple(ck["input_size"]), plates, ds.window_mm())
         q_hat, du_hat = predict(model, data, np.asarray(ck["s"], np.float32), "cpu")
+        target, rejected = data.action.numpy(), ~(arrays.quality > 0.5)
+        by_language = {}
+        for lang in sorted({p[:2] for p in arrays.plate_id.tolist()}):  # en…, zh…: the plate ids' prefix
+            m = rejected & np.char.startswith(arrays.plate_id.astype(str), lang)
+            by_language[lang] = {"rejected": int(m.sum())} | {
+                c: round(float(1 - ((target[m, k] - du_hat[m, k]) ** 2).sum()
+                               / max(((target[m, k] - target[m, k].mean()) ** 2).sum(), 1e-12)), 3)
+                for k, c in enumerate(ck["components"])}
         y, accepted = arrays.quality > 0.5, q_hat >= 0.8
         wrong = accepted & ~y
         only = (arrays.defects > 0).sum(1) == 1
         out[split] = {"images": len(y), "roc_auc": precision_recall(q_hat, y)["roc_auc"],
                       "table1": table1(q_hat, data.quality.numpy(), du_hat, data.action.numpy(),
                                        list(ck["components"]), 0.8),
+                      "r2_rejected_by_language": by_language,
                       "false_acceptances": int(wrong.sum()), "false_rejections": int((~accepted & y).sum()),
                       "rejected_by_defect": {n: {"rejected": int((~y & (arrays.defects[:, k] > 0)).sum()),
                                                  "only_this": int((~y & only & (arrays.defects[:, k] > 0)).sum()),

@@ -29,7 +29,7 @@ from common.stamp import RunMismatchError, check, claim, clear, fingerprint, rea
 from expert.config import CollectAppConfig
 from learn.closed_loop.config import ReadAppConfig
 from learn.config import TrainAppConfig
-from plates.builder import plates_finished
+from plates.builder import plates_finished, requests_from
 from plates.config import PlatesAppConfig
 from reconstruct.cli import DecodeAppConfig
 from twin.perturbation import PerturbationConfig
@@ -99,6 +99,18 @@ def _stage(cfg: PipelineAppConfig, stage: str, dirs: dict[str, Path]):
     return d, decode_fingerprint(d)
 
 
+def finished_stages(cfg: PipelineAppConfig, dirs: dict[str, Path]) -> dict[str, bool]:
+    """Which stages' folders hold a finished run (whether it is this config's, :mod:`common.stamp` says)."""
+    plate_ids = [r.plate_id for r in requests_from(_stage(cfg, "plates", dirs)[0])]  # plate_ids null: all
+    return {
+        "plates": plates_finished(dirs["plates"], plate_ids),  # an interrupted run lists some only
+        "collect": (dirs["collect"] / "summary.json").is_file(),
+        "train": (dirs["train"] / "table1.json").is_file(),
+        "read": (dirs["read"] / "table2.json").is_file(),
+        "decode": (dirs["decode"] / "decode_eval.json").is_file(),
+    }
+
+
 def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
     """Run the stages; returns the path of ``report.md``."""
     from expert.factory import collect_all
@@ -111,13 +123,7 @@ def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
     timings_path = root / "timings.json"
     timings = json.loads(timings_path.read_text()) if timings_path.is_file() else {}
     dirs = {s: root / s for s in STAGES[:-1]}
-    finished = {
-        "plates": plates_finished(dirs["plates"], list(cfg.plate_ids)),  # an interrupted run lists some only
-        "collect": (dirs["collect"] / "summary.json").is_file(),
-        "train": (dirs["train"] / "table1.json").is_file(),
-        "read": (dirs["read"] / "table2.json").is_file(),
-        "decode": (dirs["decode"] / "decode_eval.json").is_file(),
-    }
+    finished = finished_stages(cfg, dirs)
     for stage in [s for s in STAGES[:-1] if s in cfg.stages]:
         sub, stamp = _stage(cfg, stage, dirs)
         if cfg.overwrite:

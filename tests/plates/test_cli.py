@@ -180,3 +180,19 @@ def test_an_interrupted_run_keeps_the_plates_it_finished_and_a_rerun_builds_the_
     monkeypatch.setattr(builder, "build_plate", lambda req, pc: rebuilt.append(req.plate_id) or real(req, pc))
     assert list(run(cfg, tmp_path)) == ids and rebuilt == ["zh06", "en07"]
     assert builder.plates_finished(tmp_path, ids)  # what the pipeline's plates stage asks before skipping
+
+
+@pytest.mark.parametrize("pipeline", ["default", "quick"])
+def test_the_pipelines_plates_stage_is_done_only_with_every_plate_it_asks_for(pipeline, tmp_path):
+    """pipeline=default asks for every corpus plate (plate_ids null), quick for two: listed ones only count."""
+    from common.app import to_object as app_object
+    from learn.pipeline import STAGES, PipelineAppConfig, finished_stages
+    from plates.corpus import corpus
+
+    with initialize_config_module(config_module="conf", version_base="1.3"):
+        cfg = app_object(compose("pipeline", overrides=[f"pipeline={pipeline}"]), PipelineAppConfig)
+    dirs = {s: tmp_path / s for s in STAGES[:-1]}
+    assert not any(finished_stages(cfg, dirs).values())
+    wanted = list(cfg.plate_ids or corpus())
+    run(config(f"corpus.ids=[{wanted[0]}]", "preview=false"), dirs["plates"])  # one plate of them
+    assert finished_stages(cfg, dirs)["plates"] is (len(wanted) == 1)

@@ -40,6 +40,7 @@ standard deviation of Δu* over the *rejected training* frames: the paper's norm
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -56,6 +57,7 @@ import pyarrow.parquet as pq
 
 from common.io import atomic_write_bytes, atomic_write_json, public_mode, sha256, verify_checksums
 from plates.io import plate_from_dict
+from plates.window import DEFAULT_REGION_MM
 
 CODEBASE_VERSION = "v3.0"
 DATA_FILE = "data/chunk-000/file-000.parquet"
@@ -301,9 +303,14 @@ class BrailleDataset:
         self.frames = read_table(self.root / DATA_FILE, FRAME_SCHEMA)
         self.episodes = read_table(self.root / EPISODES_FILE, EPISODE_SCHEMA)
 
+    @functools.cached_property
+    def provenance(self) -> dict:
+        """``meta/provenance.json``: the resolved config, seeds, commit, package versions and plates (read once)."""
+        return json.loads((self.root / "meta" / "provenance.json").read_text())
+
     def plates(self) -> dict:
         """The plates the dataset was collected on, ``{plate_id: Plate}`` (from ``meta/provenance.json``)."""
-        prov = json.loads((self.root / "meta" / "provenance.json").read_text())
+        prov = self.provenance
         if not isinstance(prov.get("plates"), dict):
             raise DatasetError(f"{self.root}: meta/provenance.json names no plates, and the expected grid "
                                "(train.expected_grid, the cpu profile) is drawn from them; a dataset of "
@@ -312,9 +319,8 @@ class BrailleDataset:
 
     def window_mm(self) -> tuple[float, float]:
         """The sensing region ``(width, height)`` in mm the images cover (the collection's ``twin.window``)."""
-        prov = json.loads((self.root / "meta" / "provenance.json").read_text())
-        win = prov.get("config", {}).get("twin", {}).get("window", {})
-        return float(win.get("width_mm", 24.5)), float(win.get("height_mm", 15.0))
+        win = self.provenance.get("config", {}).get("twin", {}).get("window", {})
+        return float(win.get("width_mm", DEFAULT_REGION_MM[0])), float(win.get("height_mm", DEFAULT_REGION_MM[1]))
 
     @property
     def normaliser_s(self) -> np.ndarray:

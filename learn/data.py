@@ -12,6 +12,7 @@ from torch.utils.data import Dataset, Sampler
 
 from expert.dataset import POSE_NAMES, BrailleDataset, SplitArrays
 from learn.grid import expected_grid
+from plates.window import DEFAULT_REGION_MM
 from twin.sensor import contrast_map
 
 
@@ -61,7 +62,7 @@ class TactileDataset(Dataset):
     """
 
     def __init__(self, arrays: SplitArrays, components: list[str], input_size: tuple[int, int],
-                 plates: dict | None = None, window_mm: tuple[float, float] = (24.5, 15.0)):
+                 plates: dict | None = None, window_mm: tuple[float, float] = DEFAULT_REGION_MM):
         unknown = [c for c in components if c not in POSE_NAMES]
         if unknown:
             raise ValueError(f"train.components: unknown {unknown}; allowed {POSE_NAMES}")
@@ -92,7 +93,7 @@ class TactileDataset(Dataset):
 
 
 def location_grids(arrays: SplitArrays, plates: dict, input_size: tuple[int, int],
-                   window_mm: tuple[float, float] = (24.5, 15.0)) -> np.ndarray:
+                   window_mm: tuple[float, float] = DEFAULT_REGION_MM) -> np.ndarray:
     """``(N, 1, h, w)``: each frame's expected grid at its location (one drawing per plate, line and window)."""
     w, h = input_size
     out = np.zeros((len(arrays.quality), 1, h, w), np.float32)

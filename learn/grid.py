@@ -20,11 +20,12 @@ from __future__ import annotations
 import numpy as np
 
 from plates.layout import Plate
+from plates.window import DEFAULT_REGION_MM
 from twin.sensor import IMAGE_H, IMAGE_W
 
 
 def expected_grid(plate: Plate, line: int, x_mm: float, input_size: tuple[int, int],
-                  window_mm: tuple[float, float] = (24.5, 15.0)) -> np.ndarray:
+                  window_mm: tuple[float, float] = DEFAULT_REGION_MM) -> np.ndarray:
     """``(h, w)`` float32 in [0, 1]: the line's dot positions at the window centred on ``x_mm`` (module doc).
 
     ``window_mm``: the sensing region ``(width, height)`` the 700 × 400 image covers.

@@ -44,9 +44,17 @@ class SensingWindow:
         """Window centres (x in P, mm) of a line's trajectory."""
         return window_centres_mm(line, plate.geometry, self.width_mm, self.step_mm)
 
+    @property
+    def region_mm(self) -> tuple[float, float]:
+        """The imaged region ``(width, height)`` in mm (what a 700 × 400 tactile image covers)."""
+        return float(self.width_mm), float(self.height_mm)
+
     def to_dict(self) -> dict[str, float]:
         """The record written into files (``plates.json``), checked by :func:`check_same_window`."""
         return {k: float(v) for k, v in asdict(self).items()}
+
+
+DEFAULT_REGION_MM = SensingWindow().region_mm  # the default window's region: files that predate recording it
 
 
 def check_same_window(recorded: dict | None, window: SensingWindow, source: str) -> None:

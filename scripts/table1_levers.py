@@ -4,7 +4,7 @@
     .venv/bin/python scripts/table1_levers.py diagnose outputs/pipeline/collect/dataset \
         --policy outputs/pipeline/train/policy.pt
     .venv/bin/python scripts/table1_levers.py train outputs/pipeline/collect/dataset [--variant dense|binary]
-        [--size 224 128] [--epochs 6] [--lr 2e-4] [--weight 1.0] [--seed 0]
+        [--size 224 128] [--epochs 6] [--lr 2e-4] [--weight 1.0] [--lambda-q 1.0] [--ema 0] [--seed 0]
 
 ``ceiling``: how much of the quality label an input size keeps. Each test image is resampled to the size
 (INTER_AREA) and back to 700 × 400 (bilinear) and re-inspected with the true pose and the plate's dots —
@@ -39,6 +39,12 @@ AdamW with a cosine schedule, the lowest validation joint loss kept, seed 0), sc
 * ``stem``: the same grid, seen by a small CNN of the correction head's own on the input pair (image, expected
   grid) at the input's resolution — :class:`learn.model.MultiHeadPolicy` with ``grid=True``, what the CPU
   profile trains (``train.expected_grid``); the trunk and the quality head see the image alone.
+* ``stem_q``: as ``stem``, and the quality head sees the branch's features too (Linear(512 + 128, 256)).
+
+``--lambda-q`` weighs the quality term of the joint loss (the paper: λq = λu = 1, "the loss weights …
+determined using validation data"); the validation loss that picks the epoch keeps λq = 1. ``--ema D``
+keeps an exponential moving average of the weights (and the batch-norm statistics), decay D per step,
+and validates and scores the average instead of the last weights.
 
 Prints one JSON line. Results: docs/results.md, "Levers measured towards the paper's Table I".
 """
@@ -61,7 +67,7 @@ from expert.dataset import DATA_FILE, DEFECT_NAMES, BrailleDataset, decode_image
 from learn.data import GroupBalancedSampler, TactileDataset, flip_batch, location_grids
 from learn.loss import multi_head_loss
 from learn.metrics import precision_recall, table1
-from learn.model import MultiHeadPolicy
+from learn.model import GRID_FEATURES, MultiHeadPolicy
 from learn.train import normaliser, predict
 from twin.inspector import Inspector
 
@@ -204,8 +210,21 @@ class LatePolicy(DensePolicy):
         return self.quality(f).squeeze(-1), self.correction(torch.cat([f, o], 1)), None
 
 
+class GridQualityPolicy(DensePolicy):
+    """The ``stem`` policy whose quality head also sees the expected-grid branch's features."""
+
+    def __init__(self):
+        super().__init__(1, grid=True)
+        self.quality = nn.Sequential(nn.Linear(512 + GRID_FEATURES, 256), nn.ReLU(inplace=True), nn.Linear(256, 1))
+
+    def forward(self, x: torch.Tensor):
+        """Quality logits and normalised corrections of (image, expected grid) inputs (B, 2, h, w)."""
+        _features, both = self._heads_in(x)
+        return self.quality(both).squeeze(-1), self.correction(both)
+
+
 def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, lr: float, weight: float,
-                  seed: int = 0) -> dict:
+                  seed: int = 0, lambda_q: float = 1.0, ema: float = 0.0) -> dict:
     """Train one variant with the CPU profile's recipe and score it on the test split (module docstring)."""
     t0 = time.perf_counter()
     torch.manual_seed(seed)
@@ -217,14 +236,17 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
             b = np.stack([cv2.resize((im > THRESHOLD).astype(np.float32), size, interpolation=cv2.INTER_AREA)
                           for im in arrays[s].images])[:, None]
             d.images = torch.cat([d.images, torch.from_numpy(b)], 1)
-    if variant in ("template", "late", "stem"):
+    if variant in ("template", "late", "stem", "stem_q"):
         plates = ds.plates()
         for s, d in data.items():
             d.images = torch.cat([d.images, torch.from_numpy(location_grids(arrays[s], plates, size))], 1)
     targets = dense_targets(ds, "train", size) if variant == "dense" else None
     model = (LatePolicy() if variant == "late" else DensePolicy(1, grid=True) if variant == "stem"
+             else GridQualityPolicy() if variant == "stem_q"
              else DensePolicy(2 if variant in ("binary", "template") else 1))
     model = model.to(memory_format=torch.channels_last)
+    average = torch.optim.swa_utils.AveragedModel(
+        model, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(ema), use_buffers=True) if ema else None
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
     s_np = normaliser(ds, COMPONENTS)
     s = torch.from_numpy(s_np)
@@ -244,7 +266,7 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
             same.set_state(flips.get_state())
             img, du = flip_batch(img, du, COMPONENTS, flips)
             q_logit, pred, dense = model.forward_dense(img.contiguous(memory_format=torch.channels_last))
-            loss = multi_head_loss(q_logit, pred, q, du, s)[0]
+            loss = multi_head_loss(q_logit, pred, q, du, s, lambda_q=lambda_q)[0]
             if targets is not None:  # the maps mirrored with their images: the same draws as flip_batch's
                 tgt = targets[idx].clone()
                 for dim in (-1, -2):
@@ -255,22 +277,26 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-        model.eval()
+            if average is not None:
+                average.update_parameters(model)
+        judged = model if average is None else average.module
+        judged.eval()
         total = 0.0
         with torch.no_grad():
             for a in range(0, len(val), 32):
                 idx = list(range(a, min(a + 32, len(val))))
                 img, q, du = val[idx]
-                q_logit, pred = model(img.contiguous(memory_format=torch.channels_last))
+                q_logit, pred = judged(img.contiguous(memory_format=torch.channels_last))
                 total += float(multi_head_loss(q_logit, pred, q, du, s)[0]) * len(idx)
         if total / len(val) < best:
             best, best_epoch = total / len(val), epoch + 1
-            best_state = {k: v.clone() for k, v in model.state_dict().items()}
+            best_state = {k: v.clone() for k, v in judged.state_dict().items()}
     model.load_state_dict(best_state)
     test = data["test"]
     q_hat, du_hat = predict(model, test, s_np, "cpu")
     r = table1(q_hat, test.quality.numpy(), du_hat, test.action.numpy(), COMPONENTS, 0.8)
     return {"variant": variant, "size": list(size), "epochs": epochs, "lr": lr, "weight": weight, "seed": seed,
+            "lambda_q": lambda_q, "ema": ema,
             "best_epoch": best_epoch, "train_images": len(tr), "quality_f1": r["quality_f1"],
             "quality_error": r["quality_error"], "roc_auc": r["quality_pr"]["roc_auc"], "pos_mae_mm": r["pos_mae_mm"],
             "roll_mae_deg": r["roll_mae_deg"], "pitch_mae_deg": r["pitch_mae_deg"], "mean_r2": r["mean_r2"],
@@ -282,11 +308,14 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("what", choices=["ceiling", "diagnose", "train"])
     p.add_argument("dataset")
-    p.add_argument("--variant", choices=["baseline", "dense", "binary", "template", "late", "stem"], default="baseline")
+    p.add_argument("--variant", default="baseline",
+                   choices=["baseline", "dense", "binary", "template", "late", "stem", "stem_q"])
     p.add_argument("--size", type=int, nargs=2, default=[224, 128])
     p.add_argument("--epochs", type=int, default=6)
     p.add_argument("--lr", type=float, default=2e-4)
     p.add_argument("--weight", type=float, default=1.0)
+    p.add_argument("--lambda-q", type=float, default=1.0)
+    p.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average per step (0: none)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--policy", default="outputs/pipeline/train/policy.pt", help="diagnose: the checkpoint")
     a = p.parse_args()
@@ -297,7 +326,7 @@ def main() -> None:
     elif a.what == "diagnose":
         result = diagnose(a.dataset, a.policy)
     else:
-        result = train_variant(a.dataset, a.variant, tuple(a.size), a.epochs, a.lr, a.weight, a.seed)
+        result = train_variant(a.dataset, a.variant, tuple(a.size), a.epochs, a.lr, a.weight, a.seed, a.lambda_q, a.ema)
     print(json.dumps(result))
 
 

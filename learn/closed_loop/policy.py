@@ -25,6 +25,7 @@ from torch.fx.experimental.optimization import fuse
 from learn.data import preprocess
 from learn.grid import expected_grid
 from learn.model import MultiHeadPolicy, deployed_state
+from plates.window import DEFAULT_REGION_MM
 
 COMPONENT_INDEX = {"x_mm": 0, "y_mm": 1, "z_mm": 2, "roll_deg": 3, "pitch_deg": 4, "yaw_deg": 5}
 
@@ -41,7 +42,7 @@ class Policy:
         self.batch_size = int(batch_size)
         self.device = torch.device(device)
         self.grid = bool(ck.get("expected_grid", False))
-        self.window_mm = tuple(float(v) for v in ck.get("window_mm", (24.5, 15.0)))
+        self.window_mm = tuple(float(v) for v in ck.get("window_mm", DEFAULT_REGION_MM))
         self._grids: dict[tuple, tuple] = {}
         model = MultiHeadPolicy(len(self.components), pretrained=None, grid=self.grid).eval()
         model.load_state_dict(deployed_state(ck["model"]))  # the image in, (q̂, Δû) out: no privileged head

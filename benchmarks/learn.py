@@ -5,9 +5,10 @@ is preprocessing plus one forward pass of one image.
 
     .venv/bin/python -m benchmarks.learn [--steps 5] [--compile] [--amp]
 
-``train_224x128_channels_last_plain_vs_grid``: the CPU profile's step (224 × 128, channels-last) with the
-paper's two heads on the image against the profile's model with the expected grid
-(``train.expected_grid``: a second input channel and the correction head's own branch), alternating pairs.
+``train_224x128_channels_last_plain_registration_stem``: the CPU profile's step (224 × 128, channels-last)
+with the paper's two heads on the image, against the profile's model with the expected grid
+(``train.expected_grid``: a second input channel) registered against the image (``train.grid_branch``
+``registration``, the profile's) and seen by a small CNN of its own (``stem``), in rotating triples.
 
 ``--compile`` adds the CPU profile's step (224 × 128, channels-last) eager against ``torch.compile``
 (inductor), side by side in alternating pairs, and the first compiled call's cost (compilation).
@@ -37,11 +38,14 @@ from learn.model import MultiHeadPolicy
 
 def train_rate(size: tuple[int, int], steps: int, device: torch.device, batch: int = 16,
                channels_last: bool = False, compiled: bool = False, first_call: list | None = None,
-               amp: bool = False, grid: bool = False) -> float:
-    """Training images/s over ``steps`` steps after a warm-up step (whose seconds go to ``first_call``)."""
-    model = MultiHeadPolicy(5, grid=grid).to(device)
+               amp: bool = False, grid: str | None = None) -> float:
+    """Training images/s over ``steps`` steps after a warm-up step (whose seconds go to ``first_call``).
+
+    ``grid``: ``None`` (the image alone) or the expected grid's ``train.grid_branch``.
+    """
+    model = MultiHeadPolicy(5, grid=grid is not None, grid_branch=grid or "registration").to(device)
     w, h = size
-    img = torch.rand(batch, 2 if grid else 1, h, w, device=device)
+    img = torch.rand(batch, 1 if grid is None else 2, h, w, device=device)
     if channels_last:
         model = model.to(memory_format=torch.channels_last)
         img = img.contiguous(memory_format=torch.channels_last)
@@ -150,9 +154,9 @@ def main() -> None:
         "train_224x128_default_vs_channels_last": [
             [round(train_rate(cpu_size, args.steps, device, channels_last=cl), 2) for cl in (False, True)]
             for _ in range(3)],
-        "train_224x128_channels_last_plain_vs_grid": [
-            [round(train_rate(cpu_size, args.steps, device, channels_last=True, grid=g), 2) for g in (False, True)]
-            for _ in range(2)],
+        "train_224x128_channels_last_plain_registration_stem": [
+            [round(train_rate(cpu_size, args.steps, device, channels_last=True, grid=g), 2)
+             for g in (None, "registration", "stem")] for _ in range(2)],
         "inference_ms_per_image": {"224x128": round(inference(cpu_size, device, 16), 3),
                                    "700x400": round(inference(full, device, 16), 3)},
         "closed_loop_batch1_ms": {"224x128": round(closed_loop_latency(cpu_size, device), 3),

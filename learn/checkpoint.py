@@ -4,7 +4,9 @@ Content (plain types and tensors only, so the safe unpickler accepts it): ``form
 (state dict), ``optimizer`` (state dict), ``epoch``, ``best_val_loss``, ``config`` (the resolved
 train config as a dict), ``s`` (the normaliser, list), ``components``, ``input_size``,
 ``rng`` (torch CPU RNG state, numpy sampler seed), ``versions``, ``expected_grid`` (the model takes the
-location's expected grid as a second channel; absent in older checkpoints: false).
+location's expected grid as a second channel; absent in older checkpoints: false), ``grid_branch``
+(how its correction head sees the grid, :data:`learn.config.GRID_BRANCHES`; absent in the expected grid's
+first checkpoints: ``stem``), ``window_mm``.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ def load(path: str | Path) -> dict:
 
 
 def check_compatible(data: dict, components: list[str], input_size: list[int], path: str | Path,
-                     expected_grid: bool = False) -> None:
+                     expected_grid: bool = False, grid_branch: str = "registration") -> None:
     """Raise :class:`CheckpointError` if the checkpoint was trained for other components, input size or inputs."""
     if list(data["components"]) != list(components) or list(data["input_size"]) != list(input_size):
         raise CheckpointError(
@@ -56,3 +58,14 @@ def check_compatible(data: dict, components: list[str], input_size: list[int], p
         raise CheckpointError(
             f"checkpoint {path}: trained with train.expected_grid={bool(data.get('expected_grid', False))}, "
             f"but this run uses train.expected_grid={bool(expected_grid)} (the model's inputs differ)")
+    if expected_grid and branch_of(data) != grid_branch:
+        raise CheckpointError(
+            f"checkpoint {path}: trained with train.grid_branch={branch_of(data)!r}, but this run uses "
+            f"train.grid_branch={grid_branch!r} (the correction head's inputs differ)")
+
+
+def branch_of(data: dict) -> str | None:
+    """How a checkpoint's correction head sees the expected grid (``None``: it does not; absent: ``stem``)."""
+    if not data.get("expected_grid", False):
+        return None
+    return data.get("grid_branch") or "stem"  # the expected grid's first checkpoints had the stem only

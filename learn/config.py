@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from common.app import RunConfig, register_schema
 from expert.dataset import POSE_NAMES
 
+GRID_BRANCHES = ("registration", "stem")  # how the correction head sees the expected grid (learn.model)
+
 
 @dataclass
 class TrainConfig:
@@ -33,9 +35,12 @@ class TrainConfig:
     # inspector found in the image (0: off, the paper's two heads only); the deployed policy has no such head
     aux_defects: float = 0.0
     channels_last: bool = False  # train in channels-last layout (CPU: 1.25–1.8× images/s, benchmarks/learn.py)
-    # the location's expected dot grid as a second input, seen by the correction head's own small branch
-    # (learn.grid, learn.model): the x part of Δu* is not in one image (docs/results.md); false: the paper's model
+    # the location's expected dot grid as a second input, seen by the correction head only (learn.grid,
+    # learn.model): the x part of Δu* is not in one image (docs/results.md); false: the paper's model
     expected_grid: bool = False
+    # how the correction head sees it: "registration" (the grid's shift against the image, by normalised
+    # cross-correlation: learn.model.register_grid) or "stem" (a small CNN of its own on the pair)
+    grid_branch: str = "registration"
 
     def __post_init__(self) -> None:
         if len(self.input_size) != 2 or not all(16 <= v <= 2048 for v in self.input_size):
@@ -52,6 +57,8 @@ class TrainConfig:
         for name in ("lr", "weight_decay", "beta"):
             if not 0 < getattr(self, name) < 10:
                 raise ValueError(f"train.{name}={getattr(self, name)}: allowed 0 < value < 10")
+        if self.grid_branch not in GRID_BRANCHES:
+            raise ValueError(f"train.grid_branch={self.grid_branch!r}: allowed {', '.join(GRID_BRANCHES)}")
         if self.schedule not in ("constant", "cosine"):
             raise ValueError(f"train.schedule={self.schedule!r}: allowed constant, cosine")
         if not 0 < self.tau_q < 1:

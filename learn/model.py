@@ -8,14 +8,27 @@ Shapes (B = batch, H × W = the configured input size, K = number of corrected c
       → correction head: Linear(512, 256) → ReLU → Linear(256, K)  → Δû / s (B, K), normalised by s
 
 With ``grid=True`` (the CPU profile) the input has a second channel, the location's expected dot grid
-(:mod:`learn.grid`), and the correction head also sees a small branch of its own on the pair::
+(:mod:`learn.grid`), and the correction head also sees it, one of two ways (``grid_branch``):
 
-    (image, grid) (B, 2, H, W) → [5 × 5 conv stride 4, BN, ReLU] (32) → 2 × [3 × 3 conv stride 2, BN, ReLU]
-      (64, 128) → global average pool → (B, 128);  correction head: Linear(512 + 128, 256) → ReLU → Linear(256, K)
+* ``registration`` (the CPU profile): the grid registered against the image, :func:`register_grid` —
+  the peak of their normalised cross-correlation over shifts of ±16 px (±1.75 mm at 224 × 128), to a
+  fraction of a pixel, with no parameters::
+
+      (image, grid) (B, 2, H, W) → (dx, dy, peak) (B, 3);  correction head: Linear(512 + 3, 256) → ReLU → …
+
+  The shifts are in input pixels (σ ≈ 4 px over the demonstrations' rejected frames): AdamW moves each
+  weight by about the learning rate a step, so a feature of unit scale would need larger weights than
+  the CPU profile's six epochs at 2e-4 reach (a run with the shifts divided by 16 learnt no x).
+
+* ``stem``: a small CNN of its own on the pair::
+
+      (image, grid) (B, 2, H, W) → [5 × 5 conv stride 4, BN, ReLU] (32) → 2 × [3 × 3 conv stride 2, BN, ReLU]
+        (64, 128) → global average pool → (B, 128);  correction head: Linear(512 + 128, 256) → ReLU → …
 
 The trunk and the quality head see the image (channel 0) alone, as the paper's. The x part of Δu*
 (the pull towards the window the location asked for) is not in one image; beside the expected grid it
-is the local shift between the two (docs/results.md, "x beside the expected grid").
+is the local shift between the two (docs/results.md, "x beside the expected grid"): a correlation
+finds it where six epochs of a randomly initialised CNN do not.
 
 The first convolution takes one channel: with ImageNet weights it is the average of the RGB
 filters (the paper's choice); otherwise everything is randomly initialised. ImageNet weights
@@ -30,6 +43,8 @@ from pathlib import Path
 import torch
 import torchvision
 from torch import nn
+
+from learn.config import GRID_BRANCHES
 
 log = logging.getLogger(__name__)
 RESNET18_FILE = "resnet18-f37072fd.pth"  # torchvision's ImageNet-1k weights file name (IMAGENET1K_V1)
@@ -53,9 +68,53 @@ def find_imagenet_weights(pretrained: str | None) -> Path | None:
 
 
 GRID_FEATURES = 128  # the expected-grid branch's features (module docstring)
+REGISTRATION_FEATURES = 3  # the registration's shift along x and y and its peak (module docstring)
+REGISTRATION_SPAN = 14  # the largest shift searched is a 14th of the input's width: ±1.75 mm of a 24.5 mm window
 
 
-def grid_branch() -> nn.Sequential:
+def registration_radius(width: int) -> int:
+    """The largest shift :func:`register_grid` searches, in pixels of an input ``width`` wide (16 at 224)."""
+    return max(2, round(width / REGISTRATION_SPAN))
+
+
+@torch.fx.wrap
+def register_grid(x: torch.Tensor) -> torch.Tensor:
+    """``(B, 2, H, W)`` → ``(B, 3)``: the shift of the image (channel 0) against the grid (channel 1).
+
+    The normalised cross-correlation of the zero-mean image with the zero-mean grid over every shift of
+    up to R = :func:`registration_radius` pixels (FFT, zero-padded: no wrap-around), its peak refined to
+    a fraction of a pixel by a parabola through the peak and its neighbours along each axis. Returns
+    ``(dx, dy, peak)``: dx, dy in input pixels, positive where the image's dots lie to the right of /
+    below the grid's; peak in [-1, 1]. No parameters; each sample is computed alone.
+    """
+    radius = registration_radius(x.shape[-1])
+    a = x[:, 0].float()
+    b = x[:, 1].float()
+    a = a - a.mean(dim=(-2, -1), keepdim=True)
+    b = b - b.mean(dim=(-2, -1), keepdim=True)
+    h, w = a.shape[-2], a.shape[-1]
+    size = (h + radius, w + radius)
+    c = torch.fft.irfft2(torch.fft.rfft2(a, s=size) * torch.fft.rfft2(b, s=size).conj(), s=size)
+    c = torch.roll(c, (radius, radius), (-2, -1))[:, : 2 * radius + 1, : 2 * radius + 1]  # c[dy + R, dx + R]
+    c = c / (a.flatten(1).norm(dim=1) * b.flatten(1).norm(dim=1)).clamp_min(1e-6)[:, None, None]
+    n = 2 * radius + 1
+    flat = c.flatten(1)
+    peak, i = flat.max(dim=1)
+    iy, ix = i // n, i % n
+    rows = torch.arange(len(c), device=c.device)
+
+    def refine(at: torch.Tensor, prev: torch.Tensor, nxt: torch.Tensor, inside: torch.Tensor) -> torch.Tensor:
+        curve = prev - 2 * peak + nxt
+        step = torch.where(inside & (curve < 0), 0.5 * (prev - nxt) / curve.clamp(max=-1e-12), torch.zeros_like(peak))
+        return at.to(peak.dtype) + step
+
+    inside_x, inside_y = (ix > 0) & (ix < n - 1), (iy > 0) & (iy < n - 1)
+    dx = refine(ix, c[rows, iy, (ix - 1).clamp(min=0)], c[rows, iy, (ix + 1).clamp(max=n - 1)], inside_x) - radius
+    dy = refine(iy, c[rows, (iy - 1).clamp(min=0), ix], c[rows, (iy + 1).clamp(max=n - 1), ix], inside_y) - radius
+    return torch.stack([dx, dy, peak], 1).to(x.dtype)
+
+
+def stem_branch() -> nn.Sequential:
     """The correction head's own small CNN on (image, expected grid): (B, 2, H, W) → (B, 128)."""
     layers, c_in = [], 2
     for c_out, k, stride in ((32, 5, 4), (64, 3, 2), (GRID_FEATURES, 3, 2)):  # stride 4 first: cheap at full size
@@ -72,8 +131,10 @@ class MultiHeadPolicy(nn.Module):
     """
 
     def __init__(self, n_components: int = 5, in_channels: int = 1, pretrained: str | None = None, hidden: int = 256,
-                 n_aux: int = 0, grid: bool = False):
+                 n_aux: int = 0, grid: bool = False, grid_branch: str = "registration"):
         super().__init__()
+        if grid and grid_branch not in GRID_BRANCHES:
+            raise ValueError(f"train.grid_branch={grid_branch!r}: allowed {list(GRID_BRANCHES)}")
         trunk = torchvision.models.resnet18(weights=None)
         weights = find_imagenet_weights(pretrained)
         if weights is not None:
@@ -94,9 +155,11 @@ class MultiHeadPolicy(nn.Module):
         self.trunk = trunk
         self.quality = nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 1))
         self.grid = bool(grid)
-        self.offset = grid_branch() if self.grid else None
-        self.correction = nn.Sequential(nn.Linear(512 + (GRID_FEATURES if self.grid else 0), hidden),
-                                        nn.ReLU(inplace=True), nn.Linear(hidden, n_components))
+        self.grid_branch = grid_branch if self.grid else None
+        self.offset = stem_branch() if self.grid_branch == "stem" else None
+        extra = {None: 0, "stem": GRID_FEATURES, "registration": REGISTRATION_FEATURES}[self.grid_branch]
+        self.correction = nn.Sequential(nn.Linear(512 + extra, hidden), nn.ReLU(inplace=True),
+                                        nn.Linear(hidden, n_components))
         # training only: a head on what the twin knows and an expert cannot see (see forward_train); the
         # deployed policy is built without it (learn.closed_loop.policy drops its weights)
         self.aux = (nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, n_aux))
@@ -104,11 +167,12 @@ class MultiHeadPolicy(nn.Module):
 
     def _heads_in(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The trunk's features (B, 512) and the correction head's input (B, 512 [+ 128])."""
-        if self.offset is None:
+        if not self.grid:
             features = self.trunk(x)
             return features, features
         features = self.trunk(x[:, :1])  # the image alone
-        return features, torch.cat([features, self.offset(x)], 1)
+        beside = self.offset(x) if self.offset is not None else register_grid(x)
+        return features, torch.cat([features, beside], 1)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Quality logits (B,) and normalised corrections (B, K)."""

@@ -152,7 +152,7 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     s = torch.from_numpy(s_np).to(device)
     n_aux = len(DEFECT_NAMES) if cfg.aux_defects > 0 else 0
     model = MultiHeadPolicy(len(cfg.components), pretrained=cfg.pretrained, n_aux=n_aux,
-                            grid=cfg.expected_grid).to(device)
+                            grid=cfg.expected_grid, grid_branch=cfg.grid_branch).to(device)
     layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=layout)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -160,12 +160,14 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     history: list[dict] = []
     if app.resume and app.finetune:  # the weights only: a new run on this dataset, losses its own
         ck = checkpoint.load(app.resume)
-        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid)
+        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid,
+                                    cfg.grid_branch)
         model.load_state_dict(ck["model"])
         log.info("fine-tuning from the weights of %s (a new run: epoch 1, its own best)", app.resume)
     elif app.resume:
         ck = checkpoint.load(app.resume)
-        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid)
+        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid,
+                                    cfg.grid_branch)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         torch.set_rng_state(ck["rng"]["torch"])
@@ -185,6 +187,7 @@ def train(app: TrainAppConfig, out: Path) -> dict:
         recorder.save(out / "train.rrd")
     meta = {"config": asdict(cfg), "s": s_np.tolist(), "components": list(cfg.components),
             "input_size": list(cfg.input_size), "expected_grid": bool(cfg.expected_grid),
+            "grid_branch": cfg.grid_branch if cfg.expected_grid else None,
             "window_mm": list(ds.window_mm()), "versions": {"torch": str(torch.__version__),
                                                               "python": platform.python_version()},
             "pretrained": model.pretrained, "dataset": str(app.dataset), "dataset_id": ds_id, "seed": app.seed,

@@ -4,7 +4,7 @@
     .venv/bin/python scripts/table1_levers.py diagnose outputs/pipeline/collect/dataset \
         --policy outputs/pipeline/train/policy.pt
     .venv/bin/python scripts/table1_levers.py train outputs/pipeline/collect/dataset [--variant dense|binary]
-        [--size 224 128] [--epochs 6] [--lr 2e-4] [--weight 1.0] [--lambda-q 1.0] [--ema 0] [--seed 0]
+        [--size 224 128] [--epochs 6] [--lr 2e-4] [--weight 1.0] [--lambda-q 1.0] [--ema 0] [--wd 1e-4] [--seed 0]
 
 ``ceiling``: how much of the quality label an input size keeps. Each test image is resampled to the size
 (INTER_AREA) and back to 700 × 400 (bilinear) and re-inspected with the true pose and the plate's dots —
@@ -39,12 +39,16 @@ AdamW with a cosine schedule, the lowest validation joint loss kept, seed 0), sc
 * ``stem``: the same grid, seen by a small CNN of the correction head's own on the input pair (image, expected
   grid) at the input's resolution — :class:`learn.model.MultiHeadPolicy` with ``grid=True``, what the CPU
   profile trains (``train.expected_grid``); the trunk and the quality head see the image alone.
-* ``stem_q``: as ``stem``, and the quality head sees the branch's features too (Linear(512 + 128, 256)).
+* ``registration``: the same grid, registered against the image (:func:`learn.model.register_grid`: the
+  peak of their normalised cross-correlation over shifts of ±16 px, to a fraction of a pixel): the
+  correction head sees the shift along x and y and the peak's height beside the trunk's features.
+* ``stem_q``, ``registration_q``: as ``stem`` / ``registration``, and the quality head sees what the
+  correction head sees of the grid too (Linear(512 + 128 or 3, 256)).
 
 ``--lambda-q`` weighs the quality term of the joint loss (the paper: λq = λu = 1, "the loss weights …
 determined using validation data"); the validation loss that picks the epoch keeps λq = 1. ``--ema D``
 keeps an exponential moving average of the weights (and the batch-norm statistics), decay D per step,
-and validates and scores the average instead of the last weights.
+and validates and scores the average instead of the last weights. ``--wd``: AdamW's weight decay.
 
 Prints one JSON line. Results: docs/results.md, "Levers measured towards the paper's Table I".
 """
@@ -67,7 +71,7 @@ from expert.dataset import DATA_FILE, DEFECT_NAMES, BrailleDataset, decode_image
 from learn.data import GroupBalancedSampler, TactileDataset, flip_batch, location_grids
 from learn.loss import multi_head_loss
 from learn.metrics import precision_recall, table1
-from learn.model import GRID_FEATURES, MultiHeadPolicy
+from learn.model import GRID_FEATURES, REGISTRATION_FEATURES, MultiHeadPolicy
 from learn.train import normaliser, predict
 from twin.inspector import Inspector
 
@@ -108,7 +112,8 @@ def diagnose(path: str, policy: str) -> dict:
 
     ck = checkpoint.load(policy)
     grid = bool(ck.get("expected_grid", False))
-    model = MultiHeadPolicy(len(ck["components"]), pretrained=None, grid=grid)
+    model = MultiHeadPolicy(len(ck["components"]), pretrained=None, grid=grid,
+                            grid_branch=checkpoint.branch_of(ck) or "registration")
     model.load_state_dict(deployed_state(ck["model"]))
     ds = BrailleDataset(path)
     plates = ds.plates() if grid else None
@@ -169,8 +174,8 @@ def dense_targets(ds: BrailleDataset, split: str, size: tuple[int, int]) -> torc
 class DensePolicy(MultiHeadPolicy):
     """The policy plus a training-only dense head on layer 3 (``forward`` is the deployed policy's)."""
 
-    def __init__(self, in_channels: int, grid: bool = False):
-        super().__init__(len(COMPONENTS), in_channels=in_channels, pretrained=None, grid=grid)
+    def __init__(self, in_channels: int, grid: bool = False, grid_branch: str = "stem"):
+        super().__init__(len(COMPONENTS), in_channels=in_channels, pretrained=None, grid=grid, grid_branch=grid_branch)
         self.dense = nn.Sequential(nn.Conv2d(256, 64, 3, padding=1), nn.ReLU(inplace=True),
                                    nn.Conv2d(64, len(STATUSES), 1))
 
@@ -211,11 +216,12 @@ class LatePolicy(DensePolicy):
 
 
 class GridQualityPolicy(DensePolicy):
-    """The ``stem`` policy whose quality head also sees the expected-grid branch's features."""
+    """A grid policy whose quality head also sees what its correction head sees of the expected grid."""
 
-    def __init__(self):
-        super().__init__(1, grid=True)
-        self.quality = nn.Sequential(nn.Linear(512 + GRID_FEATURES, 256), nn.ReLU(inplace=True), nn.Linear(256, 1))
+    def __init__(self, grid_branch: str = "stem"):
+        super().__init__(1, grid=True, grid_branch=grid_branch)
+        extra = GRID_FEATURES if grid_branch == "stem" else REGISTRATION_FEATURES
+        self.quality = nn.Sequential(nn.Linear(512 + extra, 256), nn.ReLU(inplace=True), nn.Linear(256, 1))
 
     def forward(self, x: torch.Tensor):
         """Quality logits and normalised corrections of (image, expected grid) inputs (B, 2, h, w)."""
@@ -224,7 +230,7 @@ class GridQualityPolicy(DensePolicy):
 
 
 def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, lr: float, weight: float,
-                  seed: int = 0, lambda_q: float = 1.0, ema: float = 0.0) -> dict:
+                  seed: int = 0, lambda_q: float = 1.0, ema: float = 0.0, wd: float = 1e-4) -> dict:
     """Train one variant with the CPU profile's recipe and score it on the test split (module docstring)."""
     t0 = time.perf_counter()
     torch.manual_seed(seed)
@@ -236,18 +242,20 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
             b = np.stack([cv2.resize((im > THRESHOLD).astype(np.float32), size, interpolation=cv2.INTER_AREA)
                           for im in arrays[s].images])[:, None]
             d.images = torch.cat([d.images, torch.from_numpy(b)], 1)
-    if variant in ("template", "late", "stem", "stem_q"):
+    if variant in ("template", "late", "stem", "stem_q", "registration", "registration_q"):
         plates = ds.plates()
         for s, d in data.items():
             d.images = torch.cat([d.images, torch.from_numpy(location_grids(arrays[s], plates, size))], 1)
     targets = dense_targets(ds, "train", size) if variant == "dense" else None
     model = (LatePolicy() if variant == "late" else DensePolicy(1, grid=True) if variant == "stem"
              else GridQualityPolicy() if variant == "stem_q"
+             else GridQualityPolicy("registration") if variant == "registration_q"
+             else DensePolicy(1, grid=True, grid_branch="registration") if variant == "registration"
              else DensePolicy(2 if variant in ("binary", "template") else 1))
     model = model.to(memory_format=torch.channels_last)
     average = torch.optim.swa_utils.AveragedModel(
         model, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(ema), use_buffers=True) if ema else None
-    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=wd)
     s_np = normaliser(ds, COMPONENTS)
     s = torch.from_numpy(s_np)
     tr, val = data["train"], data["validation"]
@@ -296,7 +304,7 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
     q_hat, du_hat = predict(model, test, s_np, "cpu")
     r = table1(q_hat, test.quality.numpy(), du_hat, test.action.numpy(), COMPONENTS, 0.8)
     return {"variant": variant, "size": list(size), "epochs": epochs, "lr": lr, "weight": weight, "seed": seed,
-            "lambda_q": lambda_q, "ema": ema,
+            "lambda_q": lambda_q, "ema": ema, "wd": wd,
             "best_epoch": best_epoch, "train_images": len(tr), "quality_f1": r["quality_f1"],
             "quality_error": r["quality_error"], "roc_auc": r["quality_pr"]["roc_auc"], "pos_mae_mm": r["pos_mae_mm"],
             "roll_mae_deg": r["roll_mae_deg"], "pitch_mae_deg": r["pitch_mae_deg"], "mean_r2": r["mean_r2"],
@@ -309,13 +317,15 @@ def main() -> None:
     p.add_argument("what", choices=["ceiling", "diagnose", "train"])
     p.add_argument("dataset")
     p.add_argument("--variant", default="baseline",
-                   choices=["baseline", "dense", "binary", "template", "late", "stem", "stem_q"])
+                   choices=["baseline", "dense", "binary", "template", "late", "stem", "stem_q", "registration",
+                            "registration_q"])
     p.add_argument("--size", type=int, nargs=2, default=[224, 128])
     p.add_argument("--epochs", type=int, default=6)
     p.add_argument("--lr", type=float, default=2e-4)
     p.add_argument("--weight", type=float, default=1.0)
     p.add_argument("--lambda-q", type=float, default=1.0)
     p.add_argument("--ema", type=float, default=0.0, help="decay of the weights' moving average per step (0: none)")
+    p.add_argument("--wd", type=float, default=1e-4, help="AdamW's weight decay")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--policy", default="outputs/pipeline/train/policy.pt", help="diagnose: the checkpoint")
     a = p.parse_args()
@@ -326,7 +336,8 @@ def main() -> None:
     elif a.what == "diagnose":
         result = diagnose(a.dataset, a.policy)
     else:
-        result = train_variant(a.dataset, a.variant, tuple(a.size), a.epochs, a.lr, a.weight, a.seed, a.lambda_q, a.ema)
+        result = train_variant(a.dataset, a.variant, tuple(a.size), a.epochs, a.lr, a.weight, a.seed, a.lambda_q,
+                               a.ema, a.wd)
     print(json.dumps(result))
 
 

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from torch.fx.experimental.optimization import fuse
 
+from learn.checkpoint import branch_of
 from learn.data import preprocess
 from learn.grid import expected_grid
 from learn.model import MultiHeadPolicy, deployed_state
@@ -44,7 +45,8 @@ class Policy:
         self.grid = bool(ck.get("expected_grid", False))
         self.window_mm = tuple(float(v) for v in ck.get("window_mm", DEFAULT_REGION_MM))
         self._grids: dict[tuple, tuple] = {}
-        model = MultiHeadPolicy(len(self.components), pretrained=None, grid=self.grid).eval()
+        model = MultiHeadPolicy(len(self.components), pretrained=None, grid=self.grid,
+                                grid_branch=branch_of(ck) or "registration").eval()
         model.load_state_dict(deployed_state(ck["model"]))  # the image in, (q̂, Δû) out: no privileged head
         self.model = fuse(model).to(self.device, memory_format=torch.channels_last)
         self._index = [COMPONENT_INDEX[c] for c in self.components]

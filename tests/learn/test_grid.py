@@ -66,14 +66,45 @@ def test_the_grid_lies_on_the_dots_of_an_ideal_press_and_not_beside_them(en01):
     on = expected_grid(plate, 0, x_mm, SIZE)[bright].mean()
     beside = expected_grid(plate, 0, x_mm + 0.6, SIZE)[bright].mean()
     assert on > 0.85 and beside < on - 0.3
+    # the registration finds the press where it is: on the grid at the ideal pose, 0.6 mm right of the
+    # grid of the window 0.6 mm further along the line (whose dots the image shows 0.6 mm to the left)
+    from learn.data import preprocess
+    from learn.model import register_grid
+
+    image = torch.from_numpy(preprocess(res.frame.image, SIZE))
+    px_per_mm = SIZE[0] / 24.5
+    for dx_mm, grid in ((0.0, expected_grid(plate, 0, x_mm, SIZE)), (0.6, expected_grid(plate, 0, x_mm + 0.6, SIZE))):
+        dx, dy, peak = register_grid(torch.cat([image, torch.from_numpy(grid)[None]])[None])[0].tolist()
+        assert dx / px_per_mm == pytest.approx(dx_mm, abs=0.05)
+        assert abs(dy / px_per_mm) < 0.05 and peak > 0.5
 
 
-def test_the_grid_policy_s_quality_head_sees_the_image_alone():
+def test_the_registration_recovers_a_known_shift_to_a_tenth_of_a_pixel(en01):
+    """register_grid on a grid and the grid moved by (dx, dy) px: that shift, its sign, a peak of 1; no wrap."""
+    import cv2
+
+    from learn.model import register_grid
+
+    plate, _ = en01
+    grid = expected_grid(plate, 1, 40.0, SIZE)
+    for dx, dy in ((2.4, -1.3), (-7.0, 3.0), (0.0, 0.0), (13.6, 0.4)):
+        moved = cv2.warpAffine(grid, np.float32([[1, 0, dx], [0, 1, dy]]), SIZE, flags=cv2.INTER_LINEAR)
+        got = register_grid(torch.from_numpy(np.stack([moved, grid]))[None])[0].numpy()
+        assert got[:2] == pytest.approx([dx, dy], abs=0.12)
+        assert got[2] > 0.9
+    # a shift beyond the searched radius is not found (no wrap-around to the other side of the image)
+    far = cv2.warpAffine(grid, np.float32([[1, 0, 40], [0, 1, 0]]), SIZE, flags=cv2.INTER_LINEAR)
+    got = register_grid(torch.from_numpy(np.stack([far, grid]))[None])[0].numpy()
+    assert abs(got[0] - 40) > 10
+
+
+@pytest.mark.parametrize(("branch", "extra"), [("registration", 3), ("stem", 128)])
+def test_the_grid_policy_s_quality_head_sees_the_image_alone(branch, extra):
     """The trunk and quality head take channel 0; the correction head's branch also takes the grid."""
     from learn.model import MultiHeadPolicy
 
     torch.manual_seed(0)
-    m = MultiHeadPolicy(5, pretrained=None, grid=True).eval()
+    m = MultiHeadPolicy(5, pretrained=None, grid=True, grid_branch=branch).eval()
     x = torch.rand(3, 2, 64, 112)
     other = x.clone()
     other[:, 1] = torch.rand(3, 64, 112)
@@ -82,11 +113,18 @@ def test_the_grid_policy_s_quality_head_sees_the_image_alone():
     assert torch.equal(q, q2) and not torch.allclose(c, c2)
     plain = MultiHeadPolicy(5, pretrained=None)
     assert not any(k.startswith("offset.") for k in plain.state_dict())  # the paper's model, as before
-    assert plain.correction[0].in_features == 512 and m.correction[0].in_features == 512 + 128
+    assert plain.correction[0].in_features == 512 and m.correction[0].in_features == 512 + extra
+    assert any(k.startswith("offset.") for k in m.state_dict()) == (branch == "stem")
+    with pytest.raises(ValueError, match="train.grid_branch='flow'"):
+        MultiHeadPolicy(5, pretrained=None, grid=True, grid_branch="flow")
 
 
-def test_a_grid_policy_needs_each_image_s_location_and_batches_bit_for_bit(en01, tmp_path):
-    """Policy(ck with expected_grid) draws each location's grid once; alone = batched; no location: an error."""
+@pytest.mark.parametrize("branch", ["registration", "stem", None])
+def test_a_grid_policy_needs_each_image_s_location_and_batches_bit_for_bit(en01, tmp_path, branch):
+    """Policy(ck with expected_grid) draws each location's grid once; alone = batched; no location: an error.
+
+    ``branch=None``: a checkpoint of the expected grid's first version, which does not record its branch (stem).
+    """
     from learn import checkpoint
     from learn.closed_loop.policy import Policy
     from learn.closed_loop.strategies import Location
@@ -94,10 +132,12 @@ def test_a_grid_policy_needs_each_image_s_location_and_batches_bit_for_bit(en01,
 
     plate, _ = en01
     torch.manual_seed(3)
-    m = MultiHeadPolicy(5, pretrained=None, grid=True)
+    m = MultiHeadPolicy(5, pretrained=None, grid=True, grid_branch=branch or "stem")
+    recorded = {"grid_branch": branch} if branch else {}
     checkpoint.save(tmp_path / "g.pt", {"components": ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"],
                                         "input_size": [112, 64], "s": [0.4, 0.4, 0.1, 0.3, 0.3],
-                                        "model": m.state_dict(), "expected_grid": True, "window_mm": [24.5, 15.0]})
+                                        "model": m.state_dict(), "expected_grid": True, "window_mm": [24.5, 15.0],
+                                        **recorded})
     policy = Policy(checkpoint.load(tmp_path / "g.pt"), batch_size=4)
 
     def loc(k, x):
@@ -151,9 +191,14 @@ def test_a_checkpoint_is_refused_for_other_inputs_or_another_sensing_region(tmp_
     comps = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"]
     with pytest.raises(checkpoint.CheckpointError, match="train.expected_grid=False.*train.expected_grid=True"):
         checkpoint.check_compatible({"components": comps, "input_size": [112, 64]}, comps, [112, 64], "p.pt", True)
+    first = {"components": comps, "input_size": [112, 64], "expected_grid": True}  # no grid_branch: the stem
+    with pytest.raises(checkpoint.CheckpointError, match="grid_branch='stem'.*grid_branch='registration'"):
+        checkpoint.check_compatible(first, comps, [112, 64], "p.pt", True, "registration")
+    checkpoint.check_compatible(first, comps, [112, 64], "p.pt", True, "stem")
     checkpoint.save(tmp_path / "g.pt", {"components": comps, "input_size": [112, 64], "s": [0.3] * 5,
                                         "model": MultiHeadPolicy(5, pretrained=None, grid=True).state_dict(),
-                                        "expected_grid": True, "window_mm": [20.0, 15.0]})
+                                        "expected_grid": True, "grid_branch": "registration",
+                                        "window_mm": [20.0, 15.0]})
     cfg = ReadAppConfig(policy=str(tmp_path / "g.pt"), plates=["en06"], lines=[0], strategies=["full"],
                         decode=DecodeConfig(method="backtranslate"))
     with pytest.raises(ValueError, match=r"twin.window: 24.5 × 15.0 mm.*20.0 × 15.0 mm"):

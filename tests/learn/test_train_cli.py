@@ -28,6 +28,9 @@ def test_profiles_and_validation():
     assert train_config().train.flip_augment and not paper.flip_augment  # CPU profile mirrors, the paper's not
     assert train_config().train.channels_last and not paper.channels_last  # the CPU profile's faster layout
     assert train_config().train.expected_grid and not paper.expected_grid  # the paper's model sees the image only
+    assert train_config().train.grid_branch == "registration"
+    with pytest.raises(ValueError, match="train.grid_branch='flow': allowed registration, stem"):
+        train_config("train.grid_branch=flow")
 
 
 def test_the_expected_grid_needs_the_dataset_s_plates(synthetic_dataset, tmp_path):

@@ -85,7 +85,8 @@ def register_grid(x: torch.Tensor) -> torch.Tensor:
     up to R = :func:`registration_radius` pixels (FFT, zero-padded: no wrap-around), its peak refined to
     a fraction of a pixel by a parabola through the peak and its neighbours along each axis. Returns
     ``(dx, dy, peak)``: dx, dy in input pixels, positive where the image's dots lie to the right of /
-    below the grid's; peak in [-1, 1]. No parameters; each sample is computed alone.
+    below the grid's; peak in [-1, 1] (where it is not above 0 — a blank image — dx = dy = 0). No
+    parameters; each sample is computed alone.
     """
     radius = registration_radius(x.shape[-1])
     a = x[:, 0].float()
@@ -111,6 +112,8 @@ def register_grid(x: torch.Tensor) -> torch.Tensor:
     inside_x, inside_y = (ix > 0) & (ix < n - 1), (iy > 0) & (iy < n - 1)
     dx = refine(ix, c[rows, iy, (ix - 1).clamp(min=0)], c[rows, iy, (ix + 1).clamp(max=n - 1)], inside_x) - radius
     dy = refine(iy, c[rows, (iy - 1).clamp(min=0), ix], c[rows, (iy + 1).clamp(max=n - 1), ix], inside_y) - radius
+    found = peak > 0  # a blank image (or grid) matches nothing: no shift rather than the search's corner
+    dx, dy = torch.where(found, dx, torch.zeros_like(dx)), torch.where(found, dy, torch.zeros_like(dy))
     return torch.stack([dx, dy, peak], 1).to(x.dtype)
 
 

@@ -96,6 +96,9 @@ def test_the_registration_recovers_a_known_shift_to_a_tenth_of_a_pixel(en01):
     far = cv2.warpAffine(grid, np.float32([[1, 0, 40], [0, 1, 0]]), SIZE, flags=cv2.INTER_LINEAR)
     got = register_grid(torch.from_numpy(np.stack([far, grid]))[None])[0].numpy()
     assert abs(got[0] - 40) > 10
+    # a blank image (a padded slot of the closed loop's batch) matches nothing: no shift, peak 0
+    blank = register_grid(torch.from_numpy(np.stack([np.zeros_like(grid), grid]))[None])[0].tolist()
+    assert blank == [0.0, 0.0, 0.0]
 
 
 @pytest.mark.parametrize(("branch", "extra"), [("registration", 3), ("stem", 128)])

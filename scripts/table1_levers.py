@@ -42,6 +42,8 @@ AdamW with a cosine schedule, the lowest validation joint loss kept, seed 0), sc
 * ``registration``: the same grid, registered against the image (:func:`learn.model.register_grid`: the
   peak of their normalised cross-correlation over shifts of ±16 px, to a fraction of a pixel): the
   correction head sees the shift along x and y and the peak's height beside the trunk's features.
+* ``spatial``: as ``registration``, and the correction head also sees the trunk's last map reduced to 16
+  channels and flattened (where in the window a feature lies: top against bottom rows for roll).
 * ``stem_q``, ``registration_q``: as ``stem`` / ``registration``, and the quality head sees what the
   correction head sees of the grid too (Linear(512 + 128 or 3, 256)).
 
@@ -71,7 +73,7 @@ from expert.dataset import DATA_FILE, DEFECT_NAMES, BrailleDataset, decode_image
 from learn.data import GroupBalancedSampler, TactileDataset, flip_batch, location_grids
 from learn.loss import multi_head_loss
 from learn.metrics import precision_recall, table1
-from learn.model import GRID_FEATURES, REGISTRATION_FEATURES, MultiHeadPolicy
+from learn.model import GRID_FEATURES, REGISTRATION_FEATURES, MultiHeadPolicy, register_grid
 from learn.train import normaliser, predict
 from twin.inspector import Inspector
 
@@ -229,6 +231,29 @@ class GridQualityPolicy(DensePolicy):
         return self.quality(both).squeeze(-1), self.correction(both)
 
 
+class SpatialPolicy(DensePolicy):
+    """The ``registration`` policy whose correction head also sees layer 4's map, not only its average.
+
+    A 1 × 1 convolution reduces the trunk's last map (512 × h/32 × w/32) to 16 channels, flattened beside
+    the pooled features and the registration: where in the window a feature lies (top rows against bottom
+    rows for roll, left against right for pitch) survives the pooling. The quality head is the paper's.
+    """
+
+    def __init__(self, size: tuple[int, int]):
+        super().__init__(1, grid=True, grid_branch="registration")
+        self.where = nn.Sequential(nn.Conv2d(512, 16, 1), nn.ReLU(inplace=True), nn.Flatten())
+        cells = 16 * (size[0] // 32) * (size[1] // 32)
+        self.correction = nn.Sequential(nn.Linear(512 + REGISTRATION_FEATURES + cells, 256), nn.ReLU(inplace=True),
+                                        nn.Linear(256, len(COMPONENTS)))
+
+    def forward(self, x: torch.Tensor):
+        """Quality logits and normalised corrections of (image, expected grid) inputs (B, 2, h, w)."""
+        t = self.trunk
+        m = t.layer4(t.layer3(t.layer2(t.layer1(t.maxpool(t.relu(t.bn1(t.conv1(x[:, :1]))))))))
+        f = torch.flatten(t.avgpool(m), 1)
+        return self.quality(f).squeeze(-1), self.correction(torch.cat([f, register_grid(x), self.where(m)], 1))
+
+
 def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, lr: float, weight: float,
                   seed: int = 0, lambda_q: float = 1.0, ema: float = 0.0, wd: float = 1e-4) -> dict:
     """Train one variant with the CPU profile's recipe and score it on the test split (module docstring)."""
@@ -242,7 +267,7 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
             b = np.stack([cv2.resize((im > THRESHOLD).astype(np.float32), size, interpolation=cv2.INTER_AREA)
                           for im in arrays[s].images])[:, None]
             d.images = torch.cat([d.images, torch.from_numpy(b)], 1)
-    if variant in ("template", "late", "stem", "stem_q", "registration", "registration_q"):
+    if variant in ("template", "late", "stem", "stem_q", "registration", "registration_q", "spatial"):
         plates = ds.plates()
         for s, d in data.items():
             d.images = torch.cat([d.images, torch.from_numpy(location_grids(arrays[s], plates, size))], 1)
@@ -250,6 +275,7 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
     model = (LatePolicy() if variant == "late" else DensePolicy(1, grid=True) if variant == "stem"
              else GridQualityPolicy() if variant == "stem_q"
              else GridQualityPolicy("registration") if variant == "registration_q"
+             else SpatialPolicy(size) if variant == "spatial"
              else DensePolicy(1, grid=True, grid_branch="registration") if variant == "registration"
              else DensePolicy(2 if variant in ("binary", "template") else 1))
     model = model.to(memory_format=torch.channels_last)
@@ -318,7 +344,7 @@ def main() -> None:
     p.add_argument("dataset")
     p.add_argument("--variant", default="baseline",
                    choices=["baseline", "dense", "binary", "template", "late", "stem", "stem_q", "registration",
-                            "registration_q"])
+                            "registration_q", "spatial"])
     p.add_argument("--size", type=int, nargs=2, default=[224, 128])
     p.add_argument("--epochs", type=int, default=6)
     p.add_argument("--lr", type=float, default=2e-4)

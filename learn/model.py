@@ -44,6 +44,7 @@ import torch
 import torchvision
 from torch import nn
 
+from learn.checkpoint import branch_of
 from learn.config import GRID_BRANCHES
 
 log = logging.getLogger(__name__)
@@ -192,3 +193,16 @@ class MultiHeadPolicy(nn.Module):
 def deployed_state(state: dict) -> dict:
     """A checkpoint's weights without the training-only auxiliary head (what the closed loop runs)."""
     return {k: v for k, v in state.items() if not k.startswith("aux.")}
+
+
+def deployed_policy(ck: dict) -> MultiHeadPolicy:
+    """The policy a loaded checkpoint holds, as deployed (no privileged head), in eval mode.
+
+    Its inputs follow the checkpoint: the image alone, or with the expected grid seen through the
+    branch it was trained with (:func:`learn.checkpoint.branch_of`).
+    """
+    branch = branch_of(ck)
+    model = MultiHeadPolicy(len(ck["components"]), pretrained=None, grid=branch is not None,
+                            grid_branch=branch or "registration")
+    model.load_state_dict(deployed_state(ck["model"]))
+    return model.eval()

@@ -110,13 +110,11 @@ def ceiling(path: str) -> dict:
 def diagnose(path: str, policy: str) -> dict:
     """The checkpoint's quality head on the train and test splits (module docstring)."""
     from learn import checkpoint
-    from learn.model import deployed_state
+    from learn.model import deployed_policy
 
     ck = checkpoint.load(policy)
     grid = bool(ck.get("expected_grid", False))
-    model = MultiHeadPolicy(len(ck["components"]), pretrained=None, grid=grid,
-                            grid_branch=checkpoint.branch_of(ck) or "registration")
-    model.load_state_dict(deployed_state(ck["model"]))
+    model = deployed_policy(ck)
     ds = BrailleDataset(path)
     plates = ds.plates() if grid else None
     out = {}

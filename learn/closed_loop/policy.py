@@ -22,10 +22,9 @@ import numpy as np
 import torch
 from torch.fx.experimental.optimization import fuse
 
-from learn.checkpoint import branch_of
 from learn.data import preprocess
 from learn.grid import expected_grid
-from learn.model import MultiHeadPolicy, deployed_state
+from learn.model import deployed_policy
 from plates.window import DEFAULT_REGION_MM
 
 COMPONENT_INDEX = {"x_mm": 0, "y_mm": 1, "z_mm": 2, "roll_deg": 3, "pitch_deg": 4, "yaw_deg": 5}
@@ -45,9 +44,7 @@ class Policy:
         self.grid = bool(ck.get("expected_grid", False))
         self.window_mm = tuple(float(v) for v in ck.get("window_mm", DEFAULT_REGION_MM))
         self._grids: dict[tuple, tuple] = {}
-        model = MultiHeadPolicy(len(self.components), pretrained=None, grid=self.grid,
-                                grid_branch=branch_of(ck) or "registration").eval()
-        model.load_state_dict(deployed_state(ck["model"]))  # the image in, (q̂, Δû) out: no privileged head
+        model = deployed_policy(ck)  # the image (and grid) in, (q̂, Δû) out: no privileged head
         self.model = fuse(model).to(self.device, memory_format=torch.channels_last)
         self._index = [COMPONENT_INDEX[c] for c in self.components]
 

@@ -314,7 +314,8 @@ class BrailleDataset:
         if not isinstance(prov.get("plates"), dict):
             raise DatasetError(f"{self.root}: meta/provenance.json names no plates, and the expected grid "
                                "(train.expected_grid, the cpu profile) is drawn from them; a dataset of "
-                               "braille-collect has them, for another train with train.expected_grid=false")
+                               "braille-collect has them, for another train with train.expected_grid=false "
+                               "train.quality_dots=false")
         return {pid: plate_from_dict(d) for pid, d in prov["plates"].items()}
 
     def window_mm(self) -> tuple[float, float]:

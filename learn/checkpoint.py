@@ -6,7 +6,8 @@ train config as a dict), ``s`` (the normaliser, list), ``components``, ``input_s
 ``rng`` (torch CPU RNG state, numpy sampler seed), ``versions``, ``expected_grid`` (the model takes the
 location's expected grid as a second channel; absent in older checkpoints: false), ``grid_branch``
 (how its correction head sees the grid, :data:`learn.config.GRID_BRANCHES`; absent in the expected grid's
-first checkpoints: ``stem``), ``window_mm``.
+first checkpoints: ``stem``), ``quality_dots`` (its quality head also sees the dot responses,
+:mod:`learn.dots`; absent: false), ``window_mm``.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ def load(path: str | Path) -> dict:
 
 
 def check_compatible(data: dict, components: list[str], input_size: list[int], path: str | Path,
-                     expected_grid: bool = False, grid_branch: str = "registration") -> None:
+                     expected_grid: bool = False, grid_branch: str = "registration",
+                     quality_dots: bool = False) -> None:
     """Raise :class:`CheckpointError` if the checkpoint was trained for other components, input size or inputs."""
     if list(data["components"]) != list(components) or list(data["input_size"]) != list(input_size):
         raise CheckpointError(
@@ -62,6 +64,10 @@ def check_compatible(data: dict, components: list[str], input_size: list[int], p
         raise CheckpointError(
             f"checkpoint {path}: trained with train.grid_branch={branch_of(data)!r}, but this run uses "
             f"train.grid_branch={grid_branch!r} (the correction head's inputs differ)")
+    if bool(data.get("quality_dots", False)) != bool(quality_dots):
+        raise CheckpointError(
+            f"checkpoint {path}: trained with train.quality_dots={bool(data.get('quality_dots', False))}, "
+            f"but this run uses train.quality_dots={bool(quality_dots)} (the quality head's inputs differ)")
 
 
 def branch_of(data: dict) -> str | None:

@@ -41,6 +41,12 @@ class TrainConfig:
     # how the correction head sees it: "registration" (the grid's shift against the image, by normalised
     # cross-correlation: learn.model.register_grid) or "stem" (a small CNN of its own on the pair)
     grid_branch: str = "registration"
+    # the quality head also sees what the image shows at the registered expected grid (learn.dots: blob
+    # areas and fills at every dot position, parameter-free); needs expected_grid; false: the paper's head
+    quality_dots: bool = False
+    # their part of the quality head learns at this multiple of lr (fixed measurements of unit scale need
+    # larger weights than the trunk's rate reaches in a short schedule; learn.model)
+    dots_lr_scale: float = 50.0
 
     def __post_init__(self) -> None:
         if len(self.input_size) != 2 or not all(16 <= v <= 2048 for v in self.input_size):
@@ -59,6 +65,11 @@ class TrainConfig:
                 raise ValueError(f"train.{name}={getattr(self, name)}: allowed 0 < value < 10")
         if self.grid_branch not in GRID_BRANCHES:
             raise ValueError(f"train.grid_branch={self.grid_branch!r}: allowed {', '.join(GRID_BRANCHES)}")
+        if self.quality_dots and not self.expected_grid:
+            raise ValueError("train.quality_dots=true needs train.expected_grid=true (the responses are measured "
+                             "at the location's expected grid)")
+        if not 0 < self.dots_lr_scale <= 1000:
+            raise ValueError(f"train.dots_lr_scale={self.dots_lr_scale}: allowed 0 < value <= 1000")
         if self.schedule not in ("constant", "cosine"):
             raise ValueError(f"train.schedule={self.schedule!r}: allowed constant, cosine")
         if not 0 < self.tau_q < 1:

@@ -11,7 +11,9 @@ import torch
 from torch.utils.data import Dataset, Sampler
 
 from expert.dataset import POSE_NAMES, BrailleDataset, SplitArrays
+from learn.dots import DOT_FEATURES, dot_responses
 from learn.grid import expected_grid
+from learn.model import register_grid
 from plates.window import DEFAULT_REGION_MM
 from twin.sensor import contrast_map
 
@@ -58,11 +60,14 @@ class TactileDataset(Dataset):
 
     With ``plates`` (``{plate_id: Plate}``, :meth:`expert.dataset.BrailleDataset.plates`) each sample has a
     second channel, its location's expected dot grid (:func:`learn.grid.expected_grid` over the sensing
-    region ``window_mm``; C = 2).
+    region ``window_mm``; C = 2). With ``dots`` as well, :attr:`dots` holds each frame's dot responses
+    (:func:`learn.dots.dot_responses` of its full image at its location, moved by the registration of its
+    two channels; ``None`` without), which :meth:`dots_of` hands to the model beside the images.
     """
 
     def __init__(self, arrays: SplitArrays, components: list[str], input_size: tuple[int, int],
-                 plates: dict | None = None, window_mm: tuple[float, float] = DEFAULT_REGION_MM):
+                 plates: dict | None = None, window_mm: tuple[float, float] = DEFAULT_REGION_MM,
+                 dots: bool = False):
         unknown = [c for c in components if c not in POSE_NAMES]
         if unknown:
             raise ValueError(f"train.components: unknown {unknown}; allowed {POSE_NAMES}")
@@ -73,6 +78,11 @@ class TactileDataset(Dataset):
         if plates is not None:
             self.images = torch.cat([self.images, torch.from_numpy(location_grids(arrays, plates, input_size,
                                                                                         window_mm))], 1)
+        self.dots = None
+        if dots:
+            if plates is None:
+                raise ValueError("the dot responses are measured at the expected grid: they need the plates")
+            self.dots = torch.from_numpy(frame_dot_responses(arrays, plates, self.images, input_size, window_mm))
         self.quality = torch.from_numpy(arrays.quality.astype(np.float32))
         self.action = torch.from_numpy(arrays.action[:, cols].astype(np.float32))
         self.defects = torch.from_numpy((np.asarray(arrays.defects) > 0).astype(np.float32))  # (N, 5) present?
@@ -84,12 +94,17 @@ class TactileDataset(Dataset):
     def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         return self.images[i], self.quality[i], self.action[i]
 
+    def dots_of(self, i) -> torch.Tensor | None:
+        """The dot responses of frames ``i`` (``None`` for a dataset built without them)."""
+        return None if self.dots is None else self.dots[i]
+
     @classmethod
     def from_path(cls, path: str, split: str, components: list[str], input_size: tuple[int, int],
-                  grid: bool = False) -> TactileDataset:
-        """Load a split of an exported dataset (``grid``: with the expected grid channel)."""
+                  grid: bool = False, dots: bool = False) -> TactileDataset:
+        """Load a split of an exported dataset (``grid``: with the expected grid channel; ``dots``: responses)."""
         ds = BrailleDataset(path)
-        return cls(ds.split(split), components, input_size, ds.plates() if grid else None, ds.window_mm())
+        return cls(ds.split(split), components, input_size, ds.plates() if grid or dots else None, ds.window_mm(),
+                   dots)
 
 
 def location_grids(arrays: SplitArrays, plates: dict, input_size: tuple[int, int],
@@ -109,6 +124,23 @@ def location_grids(arrays: SplitArrays, plates: dict, input_size: tuple[int, int
         if key not in drawn:
             drawn[key] = expected_grid(plates[key[0]], int(key[1]), float(key[2]), input_size, window_mm)
         out[i, 0] = drawn[key]
+    return out
+
+
+def frame_dot_responses(arrays: SplitArrays, plates: dict, images: torch.Tensor, input_size: tuple[int, int],
+                        window_mm: tuple[float, float] = DEFAULT_REGION_MM) -> np.ndarray:
+    """``(N, DOT_FEATURES)``: each frame's dot responses, its full image measured where its grid registers.
+
+    ``images``: the frames' network inputs (N, 2, h, w), image and expected grid, whose registration
+    (:func:`learn.model.register_grid`) gives each frame's shift.
+    """
+    out = np.zeros((len(arrays.quality), DOT_FEATURES), np.float32)
+    if not len(out):
+        return out
+    shift = register_grid(images).numpy()
+    for i, (pid, line, x_mm) in enumerate(zip(arrays.plate_id.tolist(), arrays.line.tolist(), arrays.x_mm.tolist(),
+                                              strict=True)):
+        out[i] = dot_responses(arrays.images[i], plates[pid], int(line), float(x_mm), shift[i], input_size, window_mm)
     return out
 
 

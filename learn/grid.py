@@ -24,6 +24,36 @@ from plates.window import DEFAULT_REGION_MM
 from twin.sensor import IMAGE_H, IMAGE_W
 
 
+def _checked(plate: Plate, line: int, size: tuple[int, int]) -> tuple[int, int]:
+    if not 0 <= line < len(plate.lines):
+        raise ValueError(f"line={line}: plate {plate.plate_id} has lines 0..{len(plate.lines) - 1}")
+    w, h = (int(v) for v in size)
+    if w <= 0 or h <= 0:
+        raise ValueError(f"input_size={tuple(size)}: both must be > 0")
+    return w, h
+
+
+def dot_positions(plate: Plate, line: int, x_mm: float, size: tuple[int, int],
+                  window_mm: tuple[float, float] = DEFAULT_REGION_MM) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Where the line's dot positions lie in an image ``size`` (width, height) of the window centred on ``x_mm``.
+
+    Returns ``(u, v, ru, rv)``: each position's centre in that image's pixel coordinates (pixel centres at
+    integers; the 700 × 400 image's centring, resampled) and the dot's base radius in pixels along u and v.
+
+    Raises:
+        ValueError: for a line the plate does not have or a non-positive size.
+    """
+    w, h = _checked(plate, line, size)
+    width_mm, height_mm = (float(v) for v in window_mm)
+    table = plate.dot_table()  # (line, cell, dot, x, y, raised)
+    pos = table[table[:, 0] == line][:, 3:5]
+    # a point m mm from the window centre lies at 700 × 400 pixel m / pitch + (N − 1) / 2, resampled to the size
+    u = ((pos[:, 0] - x_mm) / (width_mm / IMAGE_W) + 0.5 + (IMAGE_W - 1) / 2) * (w / IMAGE_W) - 0.5
+    v = ((pos[:, 1] - plate.lines[line].y_mm) / (height_mm / IMAGE_H) + 0.5 + (IMAGE_H - 1) / 2) * (h / IMAGE_H) - 0.5
+    r = plate.geometry.dot_radius_mm
+    return u, v, r / (width_mm / w), r / (height_mm / h)
+
+
 def expected_grid(plate: Plate, line: int, x_mm: float, input_size: tuple[int, int],
                   window_mm: tuple[float, float] = DEFAULT_REGION_MM) -> np.ndarray:
     """``(h, w)`` float32 in [0, 1]: the line's dot positions at the window centred on ``x_mm`` (module doc).
@@ -37,11 +67,7 @@ def expected_grid(plate: Plate, line: int, x_mm: float, input_size: tuple[int, i
     Raises:
         ValueError: for a line the plate does not have or a non-positive input size.
     """
-    if not 0 <= line < len(plate.lines):
-        raise ValueError(f"line={line}: plate {plate.plate_id} has lines 0..{len(plate.lines) - 1}")
-    w, h = (int(v) for v in input_size)
-    if w <= 0 or h <= 0:
-        raise ValueError(f"input_size={tuple(input_size)}: both must be > 0")
+    w, h = _checked(plate, line, input_size)
     width_mm, height_mm = (float(v) for v in window_mm)
     mm_u, mm_v = width_mm / w, height_mm / h  # mm per input pixel along u and v
     table = plate.dot_table()  # (line, cell, dot, x, y, raised)

@@ -25,7 +25,21 @@ With ``grid=True`` (the CPU profile) the input has a second channel, the locatio
       (image, grid) (B, 2, H, W) → [5 × 5 conv stride 4, BN, ReLU] (32) → 2 × [3 × 3 conv stride 2, BN, ReLU]
         (64, 128) → global average pool → (B, 128);  correction head: Linear(512 + 128, 256) → ReLU → …
 
-The trunk and the quality head see the image (channel 0) alone, as the paper's. The x part of Δu*
+The trunk sees the image (channel 0) alone, as the paper's; so does the quality head, unless
+``quality_dots``: then it also gets what the tactile image shows at the registered dot positions
+(:mod:`learn.dots`: parameter-free measurements of the full 700 × 400 image, computed beside the
+network and passed in as ``dots``), standardised by a batch norm::
+
+    dots (B, 23) → BatchNorm1d → Linear(23, 256) ──────┐
+    trunk features (B, 512) → Linear(512, 256) ─────── + → ReLU → Linear(256, 1) → quality logit
+
+(the first layer on the concatenation, written as two so that the dots' part learns at its own rate,
+``train.dots_lr_scale``: fixed measurements need larger weights than six epochs at the trunk's rate
+reach, as the registration's shifts did). Training then also fits the paper's image-only quality head
+on the trunk (``image_quality``, training only, like ``aux``), so that the trunk keeps learning what the
+image says about the contact once the measurements explain the verdict.
+
+The x part of Δu*
 (the pull towards the window the location asked for) is not in one image; beside the expected grid it
 is the local shift between the two (docs/results.md, "x beside the expected grid"): a correlation
 finds it where six epochs of a randomly initialised CNN do not.
@@ -46,6 +60,7 @@ from torch import nn
 
 from learn.checkpoint import branch_of
 from learn.config import GRID_BRANCHES
+from learn.dots import DOT_FEATURES
 
 log = logging.getLogger(__name__)
 RESNET18_FILE = "resnet18-f37072fd.pth"  # torchvision's ImageNet-1k weights file name (IMAGENET1K_V1)
@@ -135,10 +150,13 @@ class MultiHeadPolicy(nn.Module):
     """
 
     def __init__(self, n_components: int = 5, in_channels: int = 1, pretrained: str | None = None, hidden: int = 256,
-                 n_aux: int = 0, grid: bool = False, grid_branch: str = "registration"):
+                 n_aux: int = 0, grid: bool = False, grid_branch: str = "registration", quality_dots: bool = False,
+                 image_quality: bool = False):
         super().__init__()
         if grid and grid_branch not in GRID_BRANCHES:
             raise ValueError(f"train.grid_branch={grid_branch!r}: allowed {list(GRID_BRANCHES)}")
+        if quality_dots and not grid:
+            raise ValueError("quality_dots=True needs grid=True (the responses are measured at the expected grid)")
         trunk = torchvision.models.resnet18(weights=None)
         weights = find_imagenet_weights(pretrained)
         if weights is not None:
@@ -158,6 +176,11 @@ class MultiHeadPolicy(nn.Module):
         trunk.fc = nn.Identity()
         self.trunk = trunk
         self.quality = nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 1))
+        self.quality_dots = bool(quality_dots)
+        # the dot responses are counts and shares of very different scales: standardised, then their part of
+        # the quality head's first layer (module docstring)
+        self.dots = (nn.Sequential(nn.BatchNorm1d(DOT_FEATURES), nn.Linear(DOT_FEATURES, hidden, bias=False))
+                     if self.quality_dots else None)
         self.grid = bool(grid)
         self.grid_branch = grid_branch if self.grid else None
         self.offset = stem_branch() if self.grid_branch == "stem" else None
@@ -168,31 +191,55 @@ class MultiHeadPolicy(nn.Module):
         # deployed policy is built without it (learn.closed_loop.policy drops its weights)
         self.aux = (nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, n_aux))
                     if n_aux else None)
+        # training only, beside a quality head that sees the dot responses: the paper's quality head on the
+        # trunk alone, so that the trunk keeps learning what the image says about the contact (depth, tilt)
+        # once the responses explain the verdict (without it z and roll R² fell by 0.06 and 0.05)
+        self.image_quality = (nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 1))
+                              if image_quality else None)
 
-    def _heads_in(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The trunk's features (B, 512) and the correction head's input (B, 512 [+ 128])."""
+    def _heads(self, x: torch.Tensor, dots: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The trunk's features (B, 512), the quality logits (B,) and the normalised corrections (B, K)."""
         if not self.grid:
             features = self.trunk(x)
-            return features, features
+            return features, self.quality(features).squeeze(-1), self.correction(features)
         features = self.trunk(x[:, :1])  # the image alone
         beside = self.offset(x) if self.offset is not None else register_grid(x)
-        return features, torch.cat([features, beside], 1)
+        if self.quality_dots:
+            if dots is None:
+                raise ValueError("this policy's quality head sees the dot responses: pass dots (learn.dots)")
+            hidden = self.quality[0](features) + self.dots(dots)
+            q_logit = self.quality[2](self.quality[1](hidden))
+        else:
+            q_logit = self.quality(features)
+        return features, q_logit.squeeze(-1), self.correction(torch.cat([features, beside], 1))
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Quality logits (B,) and normalised corrections (B, K)."""
-        features, corr_in = self._heads_in(x)
-        return self.quality(features).squeeze(-1), self.correction(corr_in)
+    def dot_parameters(self) -> list[nn.Parameter]:
+        """The dot responses' part of the quality head (empty without ``quality_dots``): trained at their own rate."""
+        return list(self.dots.parameters()) if self.dots is not None else []
 
-    def forward_train(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
-        """As :meth:`forward`, plus the auxiliary head's logits (B, n_aux) (``None`` without one)."""
-        features, corr_in = self._heads_in(x)
+    def forward(self, x: torch.Tensor, dots: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Quality logits (B,) and normalised corrections (B, K); ``dots`` (B, 23) with ``quality_dots``."""
+        _, q_logit, correction = self._heads(x, dots)
+        return q_logit, correction
+
+    def forward_train(self, x: torch.Tensor, dots: torch.Tensor | None = None
+                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+        """As :meth:`forward`, plus the training-only heads' logits.
+
+        Those are the auxiliary defects (B, n_aux) and the image-only quality (B,), each ``None`` without its head.
+        """
+        features, q_logit, correction = self._heads(x, dots)
         aux = self.aux(features) if self.aux is not None else None
-        return self.quality(features).squeeze(-1), self.correction(corr_in), aux
+        image_q = self.image_quality(features).squeeze(-1) if self.image_quality is not None else None
+        return q_logit, correction, aux, image_q
+
+
+TRAINING_ONLY = ("aux.", "image_quality.")  # heads the deployed policy is built without
 
 
 def deployed_state(state: dict) -> dict:
-    """A checkpoint's weights without the training-only auxiliary head (what the closed loop runs)."""
-    return {k: v for k, v in state.items() if not k.startswith("aux.")}
+    """A checkpoint's weights without the training-only heads (what the closed loop runs)."""
+    return {k: v for k, v in state.items() if not k.startswith(TRAINING_ONLY)}
 
 
 def deployed_policy(ck: dict) -> MultiHeadPolicy:
@@ -203,6 +250,6 @@ def deployed_policy(ck: dict) -> MultiHeadPolicy:
     """
     branch = branch_of(ck)
     model = MultiHeadPolicy(len(ck["components"]), pretrained=None, grid=branch is not None,
-                            grid_branch=branch or "registration")
+                            grid_branch=branch or "registration", quality_dots=bool(ck.get("quality_dots", False)))
     model.load_state_dict(deployed_state(ck["model"]))
     return model.eval()

@@ -57,6 +57,10 @@ def _batches(dataset: TactileDataset, batch_size: int):
         yield idx
 
 
+def _on(t: torch.Tensor | None, device) -> torch.Tensor | None:
+    return None if t is None else t.to(device)
+
+
 def evaluate_loss(model, dataset: TactileDataset, s: torch.Tensor, cfg: TrainConfig, device) -> tuple[float, ...]:
     """Mean joint loss (and its terms) over every frame of a split, weighted by batch size."""
     model.eval()
@@ -65,7 +69,7 @@ def evaluate_loss(model, dataset: TactileDataset, s: torch.Tensor, cfg: TrainCon
     with torch.no_grad():
         for idx in _batches(dataset, cfg.batch_size * 2):
             img, q, du = (t.to(device) for t in dataset[idx])
-            q_logit, pred = model(img)
+            q_logit, pred = model(img, _on(dataset.dots_of(idx), device))
             losses = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
             tot += np.array([float(v) for v in losses]) * len(idx)
             n += len(idx)
@@ -78,7 +82,7 @@ def predict(model, dataset: TactileDataset, s: np.ndarray, device, batch_size: i
     qs, us = [], []
     with torch.no_grad():
         for idx in _batches(dataset, batch_size):
-            q_logit, pred = model(dataset[idx][0].to(device))
+            q_logit, pred = model(dataset[idx][0].to(device), _on(dataset.dots_of(idx), device))
             qs.append(torch.sigmoid(q_logit).cpu().numpy())
             us.append(pred.cpu().numpy() * s)
     K = len(s)
@@ -144,7 +148,8 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     ds = BrailleDataset(app.dataset)
     size = (int(cfg.input_size[0]), int(cfg.input_size[1]))
     plates = ds.plates() if cfg.expected_grid else None  # the expected grid's second channel (learn.grid)
-    data = {split: TactileDataset(ds.split(split), list(cfg.components), size, plates, ds.window_mm())
+    data = {split: TactileDataset(ds.split(split), list(cfg.components), size, plates, ds.window_mm(),
+                                  cfg.quality_dots)
             for split in ("train", "validation", "test") if split in ds.info["splits"]}
     if "train" not in data or len(data["train"]) == 0:
         raise ValueError(f"dataset={app.dataset}: no training frames")
@@ -152,22 +157,28 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     s = torch.from_numpy(s_np).to(device)
     n_aux = len(DEFECT_NAMES) if cfg.aux_defects > 0 else 0
     model = MultiHeadPolicy(len(cfg.components), pretrained=cfg.pretrained, n_aux=n_aux,
-                            grid=cfg.expected_grid, grid_branch=cfg.grid_branch).to(device)
+                            grid=cfg.expected_grid, grid_branch=cfg.grid_branch,
+                            quality_dots=cfg.quality_dots, image_quality=cfg.quality_dots).to(device)
     layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=layout)
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    dots = {id(p) for p in model.dot_parameters()}
+    groups = [{"params": [p for p in model.parameters() if id(p) not in dots], "lr_scale": 1.0}]
+    if dots:  # the quality head's dot responses: their own rate (learn.model)
+        groups.append({"params": model.dot_parameters(), "lr_scale": float(cfg.dots_lr_scale),
+                       "lr": cfg.lr * cfg.dots_lr_scale})
+    opt = torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
     start, best = 0, math.inf
     history: list[dict] = []
     if app.resume and app.finetune:  # the weights only: a new run on this dataset, losses its own
         ck = checkpoint.load(app.resume)
         checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid,
-                                    cfg.grid_branch)
+                                    cfg.grid_branch, cfg.quality_dots)
         model.load_state_dict(ck["model"])
         log.info("fine-tuning from the weights of %s (a new run: epoch 1, its own best)", app.resume)
     elif app.resume:
         ck = checkpoint.load(app.resume)
         checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid,
-                                    cfg.grid_branch)
+                                    cfg.grid_branch, cfg.quality_dots)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         torch.set_rng_state(ck["rng"]["torch"])
@@ -187,7 +198,7 @@ def train(app: TrainAppConfig, out: Path) -> dict:
         recorder.save(out / "train.rrd")
     meta = {"config": asdict(cfg), "s": s_np.tolist(), "components": list(cfg.components),
             "input_size": list(cfg.input_size), "expected_grid": bool(cfg.expected_grid),
-            "grid_branch": cfg.grid_branch if cfg.expected_grid else None,
+            "grid_branch": cfg.grid_branch if cfg.expected_grid else None, "quality_dots": bool(cfg.quality_dots),
             "window_mm": list(ds.window_mm()), "versions": {"torch": str(torch.__version__),
                                                               "python": platform.python_version()},
             "pretrained": model.pretrained, "dataset": str(app.dataset), "dataset_id": ds_id, "seed": app.seed,
@@ -206,13 +217,16 @@ def train(app: TrainAppConfig, out: Path) -> dict:
         for b, idx in enumerate(bar):
             if cfg.schedule == "cosine":  # from lr to 0 over the whole schedule, per batch (resume-safe)
                 for group in opt.param_groups:
-                    group["lr"] = cfg.lr * 0.5 * (1 + math.cos(math.pi * (epoch + b / len(batches)) / cfg.epochs))
+                    group["lr"] = group.get("lr_scale", 1.0) * cfg.lr * 0.5 * (
+                        1 + math.cos(math.pi * (epoch + b / len(batches)) / cfg.epochs))
             img, q, du = data["train"][idx]
             if cfg.flip_augment:
                 img, du = flip_batch(img, du, list(cfg.components), flips)
             img, q, du = img.to(device).contiguous(memory_format=layout), q.to(device), du.to(device)
-            q_logit, pred, aux = model.forward_train(img)
+            q_logit, pred, aux, image_q = model.forward_train(img, _on(data["train"].dots_of(idx), device))
             loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
+            if image_q is not None:  # the paper's quality head on the trunk alone, training only (learn.model)
+                loss = loss + cfg.lambda_q * F.binary_cross_entropy_with_logits(image_q, q)
             if aux is not None:  # privileged: which defects the inspector found (flips keep them)
                 loss = loss + cfg.aux_defects * F.binary_cross_entropy_with_logits(
                     aux, data["train"].defects[idx].to(device))

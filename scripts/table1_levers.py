@@ -120,7 +120,8 @@ def diagnose(path: str, policy: str) -> dict:
     out = {}
     for split in ("train", "test"):
         arrays = ds.split(split)
-        data = TactileDataset(arrays, list(ck["components"]), tuple(ck["input_size"]), plates, ds.window_mm())
+        data = TactileDataset(arrays, list(ck["components"]), tuple(ck["input_size"]), plates, ds.window_mm(),
+                              bool(ck.get("quality_dots", False)))
         q_hat, du_hat = predict(model, data, np.asarray(ck["s"], np.float32), "cpu")
         target, rejected = data.action.numpy(), ~(arrays.quality > 0.5)
         by_language = {}

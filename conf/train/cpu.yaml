@@ -10,3 +10,4 @@ flip_augment: true   # random init on ~1,000 groups overfits: mirrored images wi
 channels_last: true  # channels-last layout: 1.18x images/s on the 2.0 GHz Xeon, 1.25-1.8x on the dev machine (benchmarks/learn.py)
 expected_grid: true # the location's expected dot grid beside the image, for the correction head (docs/results.md)
 grid_branch: registration # the grid's shift against the image (normalised cross-correlation): x R^2 -0.12 -> 0.90
+quality_dots: true # the quality head also sees the full image measured at the registered dot positions (learn.dots)

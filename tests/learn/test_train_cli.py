@@ -7,7 +7,8 @@ from common.app import to_object
 from learn.config import TrainAppConfig
 from learn.train import train
 
-NO_GRID = "train.expected_grid=false"  # the synthetic dataset has no plates to draw the expected grid from
+# the synthetic dataset has no plates to draw the expected grid from, nor to measure the dot responses at
+NO_GRID = ("train.expected_grid=false", "train.quality_dots=false")
 
 
 def train_config(*overrides) -> TrainAppConfig:
@@ -29,6 +30,7 @@ def test_profiles_and_validation():
     assert train_config().train.channels_last and not paper.channels_last  # the CPU profile's faster layout
     assert train_config().train.expected_grid and not paper.expected_grid  # the paper's model sees the image only
     assert train_config().train.grid_branch == "registration"
+    assert train_config().train.quality_dots and not paper.quality_dots  # the paper's quality head: the image only
     with pytest.raises(ValueError, match="train.grid_branch='flow': allowed registration, stem"):
         train_config("train.grid_branch=flow")
 
@@ -47,7 +49,7 @@ def test_the_expected_grid_needs_the_dataset_s_plates(synthetic_dataset, tmp_pat
 @pytest.fixture(scope="module")
 def short_run(synthetic_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("train")
-    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", *NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
                        "train.batch_size=4", "progress=false", "train.pretrained=null")
     return train(cfg, out), out, cfg
 
@@ -72,12 +74,12 @@ def test_training_writes_everything_and_table1(short_run):
 
 def test_resume_continues_from_the_last_epoch(short_run, synthetic_dataset, tmp_path):
     _, out, _cfg = short_run
-    more = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=3", "train.input_size=[112,64]",
+    more = train_config(f"dataset={synthetic_dataset}", *NO_GRID, "train.epochs=3", "train.input_size=[112,64]",
                         "train.batch_size=4", "progress=false", "train.pretrained=null", f"resume={out / 'last.pt'}")
     train(more, tmp_path)
     rows = (tmp_path / "curves.csv").read_text().strip().splitlines()
     assert len(rows) == 4 and rows[-1].startswith("3,")  # epochs 1–2 from the checkpoint, then epoch 3
-    wrong = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.input_size=[64,64]", "progress=false",
+    wrong = train_config(f"dataset={synthetic_dataset}", *NO_GRID, "train.input_size=[64,64]", "progress=false",
                          f"resume={out / 'last.pt'}")
     from learn.checkpoint import CheckpointError
 
@@ -92,7 +94,7 @@ def test_resume_refuses_another_dataset_unless_fine_tuning(short_run, tmp_path):
 
     _, out, _ = short_run
     other = make_dataset(tmp_path / "other", seed=5)
-    args = (f"dataset={other}", NO_GRID, "train.epochs=3", "train.input_size=[112,64]", "train.batch_size=4",
+    args = (f"dataset={other}", *NO_GRID, "train.epochs=3", "train.input_size=[112,64]", "train.batch_size=4",
             "progress=false", "train.pretrained=null", "record=false", f"resume={out / 'last.pt'}")
     with pytest.raises(CheckpointError, match=r"other data.*dataset: checkpoint .*finetune=true"):
         train(train_config(*args), tmp_path / "a")
@@ -110,7 +112,7 @@ def test_training_into_another_runs_folder_stops(short_run, synthetic_dataset):
     from common.stamp import RunMismatchError
 
     _, out, _ = short_run
-    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", *NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
                        "train.batch_size=4", "progress=false", "train.pretrained=null", "seed=7")
     with pytest.raises(RunMismatchError, match="seed: 0 → 7"):
         train(cfg, out)
@@ -126,7 +128,7 @@ def test_nan_loss_stops_with_the_batch_named(synthetic_dataset, tmp_path, monkey
         return total * float("nan"), lq, lu
 
     monkeypatch.setattr(lt, "multi_head_loss", poisoned)
-    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=1", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", *NO_GRID, "train.epochs=1", "train.input_size=[112,64]",
                        "progress=false", "record=false", "train.pretrained=null")
     with pytest.raises(FloatingPointError, match=r"epoch 1, batch 0 \(frames"):
         train(cfg, tmp_path)
@@ -135,7 +137,7 @@ def test_nan_loss_stops_with_the_batch_named(synthetic_dataset, tmp_path, monkey
 def test_cosine_schedule_decays_the_learning_rate_per_batch(synthetic_dataset, tmp_path):
     import math
 
-    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", *NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
                        "train.batch_size=4", "progress=false", "train.pretrained=null", "record=false",
                        "train.schedule=cosine", "train.lr=1e-3")
     train(cfg, tmp_path)
@@ -161,7 +163,7 @@ def test_privileged_defect_head_trains_the_trunk_and_is_not_deployed(short_run, 
     from learn.closed_loop.policy import Policy
 
     _, out, _ = short_run
-    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", *NO_GRID, "train.epochs=2", "train.input_size=[112,64]",
                        "train.batch_size=4", "progress=false", "train.pretrained=null", "record=false",
                        "train.aux_defects=1.0")
     train(cfg, tmp_path)
@@ -182,7 +184,7 @@ def test_channels_last_training_runs_and_its_checkpoint_reads_as_usual(synthetic
     from learn import checkpoint
     from learn.closed_loop.policy import Policy
 
-    cfg = train_config(f"dataset={synthetic_dataset}", NO_GRID, "train.epochs=1", "train.input_size=[112,64]",
+    cfg = train_config(f"dataset={synthetic_dataset}", *NO_GRID, "train.epochs=1", "train.input_size=[112,64]",
                        "train.batch_size=4", "progress=false", "train.pretrained=null", "record=false",
                        "train.channels_last=true")
     result = train(cfg, tmp_path)

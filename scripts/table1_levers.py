@@ -3,6 +3,7 @@
     .venv/bin/python scripts/table1_levers.py ceiling outputs/pipeline/collect/dataset
     .venv/bin/python scripts/table1_levers.py diagnose outputs/pipeline/collect/dataset \
         --policy outputs/pipeline/train/policy.pt
+    .venv/bin/python scripts/table1_levers.py dots outputs/pipeline/collect/dataset [--size 700 400]
     .venv/bin/python scripts/table1_levers.py train outputs/pipeline/collect/dataset [--variant dense|binary]
         [--size 224 128] [--epochs 6] [--lr 2e-4] [--weight 1.0] [--lambda-q 1.0] [--ema 0] [--wd 1e-4] [--seed 0]
 
@@ -15,6 +16,11 @@ it fit what it was trained on?), false acceptances and rejections at τq = 0.8, 
 images it wrongly accepts carry —, its correction head's R² per component over the rejected frames of
 each language's plates, and its Table I (:func:`learn.metrics.table1`) on each split, so a
 checkpoint trained on another dataset can be scored on this one's test plates.
+
+``dots``: how much of the quality label the dot responses (:mod:`learn.dots`) carry on their own: a logistic
+regression on them alone (standardised on the training split, full-batch Adam), fitted on the training split
+and scored on the validation and test splits (ROC AUC, F1 and error at τq = 0.8). ``--size`` measures them on
+the image resampled to that size (INTER_AREA, as the network's input) instead of the full 700 × 400.
 
 ``train``: the CPU profile's recipe (:mod:`learn.train`: group-balanced batches of 16, mirror augmentation,
 AdamW with a cosine schedule, the lowest validation joint loss kept, seed 0), scored with
@@ -71,8 +77,11 @@ from torch import nn
 
 from expert.dataset import DATA_FILE, DEFECT_NAMES, BrailleDataset, decode_images
 from learn.data import GroupBalancedSampler, TactileDataset, flip_batch, location_grids
+from learn.dots import THRESHOLD as DOT_THRESHOLD
+from learn.dots import measure
+from learn.grid import dot_positions
 from learn.loss import multi_head_loss
-from learn.metrics import precision_recall, table1
+from learn.metrics import f1_and_error, precision_recall, table1
 from learn.model import GRID_FEATURES, REGISTRATION_FEATURES, MultiHeadPolicy, register_grid
 from learn.train import normaliser, predict
 from twin.inspector import Inspector
@@ -145,6 +154,42 @@ def diagnose(path: str, policy: str) -> dict:
                                                  "only_this_accepted": int((wrong & only
                                                                             & (arrays.defects[:, k] > 0)).sum())}
                                              for k, n in enumerate(DEFECT_NAMES)}}
+    return out
+
+
+def dots_alone(path: str, size: tuple[int, int]) -> dict:
+    """A logistic regression on the dot responses alone (module docstring)."""
+    ds = BrailleDataset(path)
+    plates, window = ds.plates(), ds.window_mm()
+    feats, labels = {}, {}
+    for split in ("train", "validation", "test"):
+        arrays = ds.split(split)
+        data = TactileDataset(arrays, COMPONENTS, (224, 128), plates, window)
+        shift = register_grid(data.images).numpy() * np.array([size[0] / 224, size[1] / 128, 1.0])
+        rows = []
+        for i, im in enumerate(arrays.images):
+            small = im if tuple(size) == (700, 400) else cv2.resize(im, tuple(size), interpolation=cv2.INTER_AREA)
+            u, v, ru, rv = dot_positions(plates[arrays.plate_id[i]], int(arrays.line[i]), float(arrays.x_mm[i]),
+                                         tuple(size), window)
+            rows.append(measure(small > DOT_THRESHOLD, u + shift[i, 0], v + shift[i, 1], ru, rv))
+        feats[split], labels[split] = np.stack(rows), arrays.quality > 0.5
+    mu, sd = feats["train"].mean(0), feats["train"].std(0) + 1e-6
+    torch.manual_seed(0)
+    x = torch.from_numpy((feats["train"] - mu) / sd).float()
+    y = torch.from_numpy(labels["train"].astype(np.float32))
+    head = nn.Linear(x.shape[1], 1)
+    opt = torch.optim.Adam(head.parameters(), 1e-2)
+    for _ in range(2000):
+        opt.zero_grad()
+        F.binary_cross_entropy_with_logits(head(x).squeeze(-1), y).backward()
+        opt.step()
+    out = {"size": list(size)}
+    for split in ("train", "validation", "test"):
+        with torch.no_grad():
+            q = torch.sigmoid(head(torch.from_numpy((feats[split] - mu) / sd).float()).squeeze(-1)).numpy()
+        f1, err = f1_and_error(q, labels[split].astype(np.float64), 0.8)
+        out[split] = {"images": len(q), "roc_auc": precision_recall(q, labels[split])["roc_auc"],
+                      "f1": round(f1, 2), "error": round(err, 2)}
     return out
 
 
@@ -339,12 +384,12 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
 def main() -> None:
     """Command line (module docstring)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("what", choices=["ceiling", "diagnose", "train"])
+    p.add_argument("what", choices=["ceiling", "diagnose", "dots", "train"])
     p.add_argument("dataset")
     p.add_argument("--variant", default="baseline",
                    choices=["baseline", "dense", "binary", "template", "late", "stem", "stem_q", "registration",
                             "registration_q", "spatial"])
-    p.add_argument("--size", type=int, nargs=2, default=[224, 128])
+    p.add_argument("--size", type=int, nargs=2, default=None, help="train: 224 128; dots: 700 400")
     p.add_argument("--epochs", type=int, default=6)
     p.add_argument("--lr", type=float, default=2e-4)
     p.add_argument("--weight", type=float, default=1.0)
@@ -354,9 +399,12 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--policy", default="outputs/pipeline/train/policy.pt", help="diagnose: the checkpoint")
     a = p.parse_args()
-    if a.size[0] % 16 or a.size[1] % 16:
+    a.size = a.size or ([700, 400] if a.what == "dots" else [224, 128])
+    if a.what == "dots":
+        result = dots_alone(a.dataset, tuple(a.size))
+    elif a.size[0] % 16 or a.size[1] % 16:
         raise SystemExit(f"--size {a.size}: both must be multiples of 16 (the dense head's blocks)")
-    if a.what == "ceiling":
+    elif a.what == "ceiling":
         result = ceiling(a.dataset)
     elif a.what == "diagnose":
         result = diagnose(a.dataset, a.policy)

@@ -76,3 +76,16 @@ def test_diagnose_scores_a_checkpoint_on_a_datasets_splits(levers, quick_dataset
     rej = test.quality < 0.5
     expect = np.abs(du[rej][:, :3] - test.action[rej][:, :3]).mean()
     assert math.isclose(t1["pos_mae_mm"], expect, rel_tol=1e-3, abs_tol=1e-4)
+
+
+def test_dots_alone_fits_the_dot_responses_and_scores_each_split(levers, quick_dataset):
+    """The responses separate the training split's verdicts (not so if they were blank); sizes are honoured."""
+    root, _ = quick_dataset
+    ds = BrailleDataset(root / "dataset")
+    out = levers.dots_alone(str(root / "dataset"), (700, 400))
+    for split in ("train", "validation", "test"):
+        assert out[split]["images"] == len(ds.split(split).quality)
+    q = ds.split("train").quality > 0.5
+    assert q.any() and not q.all() and out["train"]["roc_auc"] > 0.9
+    small = levers.dots_alone(str(root / "dataset"), (224, 128))
+    assert small["size"] == [224, 128] and small["train"]["images"] == out["train"]["images"]

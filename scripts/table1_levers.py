@@ -11,7 +11,7 @@
 (INTER_AREA) and back to 700 × 400 (bilinear) and re-inspected with the true pose and the plate's dots —
 what a classifier that knew where the dots are could read at that size.
 
-``diagnose``: a trained checkpoint's quality head on the training and the test split — ROC AUC (does
+``diagnose``: a trained checkpoint's quality head on the training, validation and test splits — ROC AUC (does
 it fit what it was trained on?), false acceptances and rejections at τq = 0.8, and which defects the
 images it wrongly accepts carry —, its correction head's R² per component over the rejected frames of
 each language's plates, and its Table I (:func:`learn.metrics.table1`) on each split, so a
@@ -127,7 +127,7 @@ def diagnose(path: str, policy: str) -> dict:
     ds = BrailleDataset(path)
     plates = ds.plates() if grid else None
     out = {}
-    for split in ("train", "test"):
+    for split in [name for name in ("train", "validation", "test") if name in ds.info["splits"]]:
         arrays = ds.split(split)
         data = TactileDataset(arrays, list(ck["components"]), tuple(ck["input_size"]), plates, ds.window_mm(),
                               bool(ck.get("quality_dots", False)))

@@ -56,18 +56,15 @@ def check_compatible(data: dict, components: list[str], input_size: list[int], p
         raise CheckpointError(
             f"checkpoint {path}: trained for components {data['components']} at input {data['input_size']}, "
             f"but this run uses {list(components)} at {list(input_size)}")
-    if bool(data.get("expected_grid", False)) != bool(expected_grid):
-        raise CheckpointError(
-            f"checkpoint {path}: trained with train.expected_grid={bool(data.get('expected_grid', False))}, "
-            f"but this run uses train.expected_grid={bool(expected_grid)} (the model's inputs differ)")
-    if expected_grid and branch_of(data) != grid_branch:
-        raise CheckpointError(
-            f"checkpoint {path}: trained with train.grid_branch={branch_of(data)!r}, but this run uses "
-            f"train.grid_branch={grid_branch!r} (the correction head's inputs differ)")
-    if bool(data.get("quality_dots", False)) != bool(quality_dots):
-        raise CheckpointError(
-            f"checkpoint {path}: trained with train.quality_dots={bool(data.get('quality_dots', False))}, "
-            f"but this run uses train.quality_dots={bool(quality_dots)} (the quality head's inputs differ)")
+    inputs = [("expected_grid", bool(data.get("expected_grid", False)), bool(expected_grid), "the model's inputs")]
+    if expected_grid:
+        inputs.append(("grid_branch", branch_of(data), grid_branch, "the correction head's inputs"))
+    inputs.append(("quality_dots", bool(data.get("quality_dots", False)), bool(quality_dots),
+                   "the quality head's inputs"))
+    for field, trained, now, what in inputs:
+        if trained != now:
+            raise CheckpointError(f"checkpoint {path}: trained with train.{field}={trained!r}, but this run uses "
+                                  f"train.{field}={now!r} ({what} differ)")
 
 
 def branch_of(data: dict) -> str | None:

@@ -110,6 +110,9 @@ def check(folder: Path, stage: str, config: dict) -> bool | None:
     """
     folder = Path(folder)
     for attempt in range(STAMP_WAIT_TRIES):  # a concurrent shard of the same run may be writing its record now
+        # whether a record is on its way is seen *before* reading: a writer's temporary file disappears only by
+        # its rename into the record, so "none in flight, then no record" cannot miss one renamed in between
+        in_flight = _stamp_in_flight(folder)
         rec = read_stamp(folder)
         if rec is not None:
             if rec.get("stage") == stage and rec.get("hash") == config_hash(config):
@@ -120,7 +123,7 @@ def check(folder: Path, stage: str, config: dict) -> bool | None:
                                    "to replace it, overwrite=true")
         if not _contents(folder):
             return None
-        if not _stamp_in_flight(folder) and attempt >= 1:
+        if not in_flight and attempt >= 1:
             break  # outputs, and no record on its way: not a run in progress
         time.sleep(STAMP_WAIT_S)
     raise RunMismatchError(f"out_dir={folder} holds outputs with no record of the config that made them "

@@ -7,7 +7,8 @@ train config as a dict), ``s`` (the normaliser, list), ``components``, ``input_s
 location's expected grid as a second channel; absent in older checkpoints: false), ``grid_branch``
 (how its correction head sees the grid, :data:`learn.config.GRID_BRANCHES`; absent in the expected grid's
 first checkpoints: ``stem``), ``quality_dots`` (its quality head also sees the dot responses,
-:mod:`learn.dots`; absent: false), ``window_mm``.
+:mod:`learn.dots`; absent: false), ``pose_dots`` (its correction head also sees the pose responses;
+absent: false), ``window_mm``.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def load(path: str | Path) -> dict:
 
 def check_compatible(data: dict, components: list[str], input_size: list[int], path: str | Path,
                      expected_grid: bool = False, grid_branch: str = "registration",
-                     quality_dots: bool = False) -> None:
+                     quality_dots: bool = False, pose_dots: bool = False) -> None:
     """Raise :class:`CheckpointError` if the checkpoint was trained for other components, input size or inputs."""
     if list(data["components"]) != list(components) or list(data["input_size"]) != list(input_size):
         raise CheckpointError(
@@ -61,6 +62,7 @@ def check_compatible(data: dict, components: list[str], input_size: list[int], p
         inputs.append(("grid_branch", branch_of(data), grid_branch, "the correction head's inputs"))
     inputs.append(("quality_dots", bool(data.get("quality_dots", False)), bool(quality_dots),
                    "the quality head's inputs"))
+    inputs.append(("pose_dots", bool(data.get("pose_dots", False)), bool(pose_dots), "the correction head's inputs"))
     for field, trained, now, what in inputs:
         if trained != now:
             raise CheckpointError(f"checkpoint {path}: trained with train.{field}={trained!r}, but this run uses "

@@ -44,7 +44,10 @@ class TrainConfig:
     # the quality head also sees what the image shows at the registered expected grid (learn.dots: blob
     # areas and fills at every dot position, parameter-free); needs expected_grid; false: the paper's head
     quality_dots: bool = False
-    # their part of the quality head learns at this multiple of lr (fixed measurements of unit scale need
+    # the correction head also sees the pose responses at the registered expected grid (learn.dots: the
+    # contact dots' bright share and grey level as planes over the window); needs expected_grid
+    pose_dots: bool = False
+    # their parts of the heads learn at this multiple of lr (fixed measurements of unit scale need
     # larger weights than the trunk's rate reaches in a short schedule; learn.model)
     dots_lr_scale: float = 50.0
 
@@ -67,6 +70,9 @@ class TrainConfig:
             raise ValueError(f"train.grid_branch={self.grid_branch!r}: allowed {', '.join(GRID_BRANCHES)}")
         if self.quality_dots and not self.expected_grid:
             raise ValueError("train.quality_dots=true needs train.expected_grid=true (the responses are measured "
+                             "at the location's expected grid)")
+        if self.pose_dots and not self.expected_grid:
+            raise ValueError("train.pose_dots=true needs train.expected_grid=true (the responses are measured "
                              "at the location's expected grid)")
         if not 0 < self.dots_lr_scale <= 1000:
             raise ValueError(f"train.dots_lr_scale={self.dots_lr_scale}: allowed 0 < value <= 1000")

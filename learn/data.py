@@ -11,7 +11,7 @@ import torch
 from torch.utils.data import Dataset, Sampler
 
 from expert.dataset import POSE_NAMES, BrailleDataset, SplitArrays
-from learn.dots import DOT_FEATURES, dot_responses
+from learn.dots import dot_responses, responses_parity, responses_size
 from learn.grid import expected_grid
 from learn.model import register_grid
 from plates.window import DEFAULT_REGION_MM
@@ -41,10 +41,17 @@ def preprocess(image: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
 FLIP_NEGATES = {"hflip": ("x_mm", "pitch_deg", "yaw_deg"), "vflip": ("y_mm", "roll_deg", "yaw_deg")}
 
 
-def flip_batch(img: torch.Tensor, du: torch.Tensor, components: list[str], generator: torch.Generator
-               ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Mirror each sample of a batch along x and/or y with probability ½ each, with its correction."""
+def flip_batch(img: torch.Tensor, du: torch.Tensor, components: list[str], generator: torch.Generator,
+               dots: torch.Tensor | None = None, parity: dict | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Mirror each sample of a batch along x and/or y with probability ½ each, with its correction.
+
+    ``dots``: the samples' responses (:mod:`learn.dots`), mirrored with them by ``parity``
+    (``{"hflip": signs, "vflip": signs}``, :attr:`TactileDataset.parity`); the draws do not depend on them.
+    Returns the images, corrections and responses (``None`` without).
+    """
     img, du = img.clone(), du.clone()
+    dots = None if dots is None else dots.clone()
     for kind, dim in (("hflip", -1), ("vflip", -2)):
         pick = torch.rand(len(img), generator=generator) < 0.5
         if not pick.any():
@@ -52,7 +59,9 @@ def flip_batch(img: torch.Tensor, du: torch.Tensor, components: list[str], gener
         img[pick] = img[pick].flip(dim)
         sign = torch.tensor([-1.0 if c in FLIP_NEGATES[kind] else 1.0 for c in components], dtype=du.dtype)
         du[pick] = du[pick] * sign
-    return img, du
+        if dots is not None:
+            dots[pick] = dots[pick] * torch.as_tensor(parity[kind], dtype=dots.dtype)
+    return img, du, dots
 
 
 class TactileDataset(Dataset):
@@ -60,14 +69,15 @@ class TactileDataset(Dataset):
 
     With ``plates`` (``{plate_id: Plate}``, :meth:`expert.dataset.BrailleDataset.plates`) each sample has a
     second channel, its location's expected dot grid (:func:`learn.grid.expected_grid` over the sensing
-    region ``window_mm``; C = 2). With ``dots`` as well, :attr:`dots` holds each frame's dot responses
-    (:func:`learn.dots.dot_responses` of its full image at its location, moved by the registration of its
-    two channels; ``None`` without), which :meth:`dots_of` hands to the model beside the images.
+    region ``window_mm``; C = 2). With ``dots`` (and/or ``pose``) as well, :attr:`dots` holds each frame's
+    dot (pose) responses (:func:`learn.dots.dot_responses` of its full image at its location, moved by the
+    registration of its two channels; ``None`` without), which :meth:`dots_of` hands to the model beside
+    the images, and :attr:`parity` their signs under the training's flips.
     """
 
     def __init__(self, arrays: SplitArrays, components: list[str], input_size: tuple[int, int],
                  plates: dict | None = None, window_mm: tuple[float, float] = DEFAULT_REGION_MM,
-                 dots: bool = False):
+                 dots: bool = False, pose: bool = False):
         unknown = [c for c in components if c not in POSE_NAMES]
         if unknown:
             raise ValueError(f"train.components: unknown {unknown}; allowed {POSE_NAMES}")
@@ -79,10 +89,12 @@ class TactileDataset(Dataset):
             self.images = torch.cat([self.images, torch.from_numpy(location_grids(arrays, plates, input_size,
                                                                                         window_mm))], 1)
         self.dots = None
-        if dots:
+        self.parity = {kind: responses_parity(dots, pose, kind) for kind in ("hflip", "vflip")}
+        if dots or pose:
             if plates is None:
                 raise ValueError("the dot responses are measured at the expected grid: they need the plates")
-            self.dots = torch.from_numpy(frame_dot_responses(arrays, plates, self.images, input_size, window_mm))
+            self.dots = torch.from_numpy(frame_dot_responses(arrays, plates, self.images, input_size, window_mm,
+                                                             dots, pose))
         self.quality = torch.from_numpy(arrays.quality.astype(np.float32))
         self.action = torch.from_numpy(arrays.action[:, cols].astype(np.float32))
         self.defects = torch.from_numpy((np.asarray(arrays.defects) > 0).astype(np.float32))  # (N, 5) present?
@@ -100,11 +112,11 @@ class TactileDataset(Dataset):
 
     @classmethod
     def from_path(cls, path: str, split: str, components: list[str], input_size: tuple[int, int],
-                  grid: bool = False, dots: bool = False) -> TactileDataset:
-        """Load a split of an exported dataset (``grid``: with the expected grid channel; ``dots``: responses)."""
+                  grid: bool = False, dots: bool = False, pose: bool = False) -> TactileDataset:
+        """Load a split of an exported dataset (``grid``: the expected grid channel; ``dots``, ``pose``: responses)."""
         ds = BrailleDataset(path)
-        return cls(ds.split(split), components, input_size, ds.plates() if grid or dots else None, ds.window_mm(),
-                   dots)
+        return cls(ds.split(split), components, input_size, ds.plates() if grid or dots or pose else None,
+                   ds.window_mm(), dots, pose)
 
 
 def location_grids(arrays: SplitArrays, plates: dict, input_size: tuple[int, int],
@@ -128,19 +140,21 @@ def location_grids(arrays: SplitArrays, plates: dict, input_size: tuple[int, int
 
 
 def frame_dot_responses(arrays: SplitArrays, plates: dict, images: torch.Tensor, input_size: tuple[int, int],
-                        window_mm: tuple[float, float] = DEFAULT_REGION_MM) -> np.ndarray:
-    """``(N, DOT_FEATURES)``: each frame's dot responses, its full image measured where its grid registers.
+                        window_mm: tuple[float, float] = DEFAULT_REGION_MM, quality: bool = True,
+                        pose: bool = False) -> np.ndarray:
+    """``(N, responses)``: each frame's dot and/or pose responses, its full image measured where its grid registers.
 
     ``images``: the frames' network inputs (N, 2, h, w), image and expected grid, whose registration
     (:func:`learn.model.register_grid`) gives each frame's shift.
     """
-    out = np.zeros((len(arrays.quality), DOT_FEATURES), np.float32)
+    out = np.zeros((len(arrays.quality), responses_size(quality, pose)), np.float32)
     if not len(out):
         return out
     shift = register_grid(images).numpy()
     for i, (pid, line, x_mm) in enumerate(zip(arrays.plate_id.tolist(), arrays.line.tolist(), arrays.x_mm.tolist(),
                                               strict=True)):
-        out[i] = dot_responses(arrays.images[i], plates[pid], int(line), float(x_mm), shift[i], input_size, window_mm)
+        out[i] = dot_responses(arrays.images[i], plates[pid], int(line), float(x_mm), shift[i], input_size, window_mm,
+                               quality, pose)
     return out
 
 

@@ -39,6 +39,18 @@ reach, as the registration's shifts did). Training then also fits the paper's im
 on the trunk (``image_quality``, training only, like ``aux``), so that the trunk keeps learning what the
 image says about the contact once the measurements explain the verdict.
 
+With ``pose_dots`` the correction head likewise gets the pose responses (:mod:`learn.dots`: the contact
+dots' count, their bright share and grey level as planes over the window, the patches' offset from
+their discs — what a tilt or a depth error does to the contacts, per dot rather than summed by the pool),
+after the dot responses in ``dots``::
+
+    pose (B, 10) → BatchNorm1d → Linear(10, 256) ─────────────────┐
+    (trunk features, registration) (B, 515) → Linear(515, 256) ── + → ReLU → Linear(256, K) → correction
+
+and training fits the correction head on the trunk and the registration alone beside it
+(``image_correction``, training only, as ``image_quality``). Measured and not adopted: on the main
+job's dataset mean R² fell from 0.738 to 0.726 (docs/results.md), so every profile leaves it off.
+
 The x part of Δu*
 (the pull towards the window the location asked for) is not in one image; beside the expected grid it
 is the local shift between the two (docs/results.md, "x beside the expected grid"): a correlation
@@ -60,7 +72,7 @@ from torch import nn
 
 from learn.checkpoint import branch_of
 from learn.config import GRID_BRANCHES
-from learn.dots import DOT_FEATURES
+from learn.dots import DOT_FEATURES, POSE_FEATURES
 
 log = logging.getLogger(__name__)
 RESNET18_FILE = "resnet18-f37072fd.pth"  # torchvision's ImageNet-1k weights file name (IMAGENET1K_V1)
@@ -133,6 +145,15 @@ def register_grid(x: torch.Tensor) -> torch.Tensor:
     return torch.stack([dx, dy, peak], 1).to(x.dtype)
 
 
+@torch.fx.wrap
+def checked_responses(dots: torch.Tensor, n: int) -> torch.Tensor:
+    """``dots`` if it holds ``n`` responses per image (a leaf of the traced network: torch.fx.wrap)."""
+    if dots.shape[-1] != n:
+        raise ValueError(f"dots: this policy's heads see {n} responses per image (learn.dots.dot_responses), "
+                         f"got shape {tuple(dots.shape)}")
+    return dots
+
+
 def stem_branch() -> nn.Sequential:
     """The correction head's own small CNN on (image, expected grid): (B, 2, H, W) → (B, 128)."""
     layers, c_in = [], 2
@@ -151,12 +172,14 @@ class MultiHeadPolicy(nn.Module):
 
     def __init__(self, n_components: int = 5, in_channels: int = 1, pretrained: str | None = None, hidden: int = 256,
                  n_aux: int = 0, grid: bool = False, grid_branch: str = "registration", quality_dots: bool = False,
-                 image_quality: bool = False):
+                 image_quality: bool = False, pose_dots: bool = False, image_correction: bool = False):
         super().__init__()
         if grid and grid_branch not in GRID_BRANCHES:
             raise ValueError(f"train.grid_branch={grid_branch!r}: allowed {list(GRID_BRANCHES)}")
         if quality_dots and not grid:
             raise ValueError("quality_dots=True needs grid=True (the responses are measured at the expected grid)")
+        if pose_dots and not grid:
+            raise ValueError("pose_dots=True needs grid=True (the responses are measured at the expected grid)")
         trunk = torchvision.models.resnet18(weights=None)
         weights = find_imagenet_weights(pretrained)
         if weights is not None:
@@ -187,6 +210,13 @@ class MultiHeadPolicy(nn.Module):
         extra = {None: 0, "stem": GRID_FEATURES, "registration": REGISTRATION_FEATURES}[self.grid_branch]
         self.correction = nn.Sequential(nn.Linear(512 + extra, hidden), nn.ReLU(inplace=True),
                                         nn.Linear(hidden, n_components))
+        self.pose_dots = bool(pose_dots)  # the pose responses' part of the correction head's first layer
+        self.pose = (nn.Sequential(nn.BatchNorm1d(POSE_FEATURES), nn.Linear(POSE_FEATURES, hidden, bias=False))
+                     if self.pose_dots else None)
+        # training only, beside a correction head that sees the pose responses: the correction head on the
+        # trunk (and the registration) alone, so that the trunk keeps learning what the image says of the pose
+        self.image_correction = (nn.Sequential(nn.Linear(512 + extra, hidden), nn.ReLU(inplace=True),
+                                               nn.Linear(hidden, n_components)) if image_correction else None)
         # training only: a head on what the twin knows and an expert cannot see (see forward_train); the
         # deployed policy is built without it (learn.closed_loop.policy drops its weights)
         self.aux = (nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, n_aux))
@@ -197,44 +227,62 @@ class MultiHeadPolicy(nn.Module):
         self.image_quality = (nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 1))
                               if image_quality else None)
 
-    def _heads(self, x: torch.Tensor, dots: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """The trunk's features (B, 512), the quality logits (B,) and the normalised corrections (B, K)."""
+    def _heads(self, x: torch.Tensor, dots: torch.Tensor | None
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The correction head's image inputs, the quality logits, the corrections and the trunk's features.
+
+        Shapes (B, 512 + extra), (B,), (B, K) normalised, (B, 512).
+        """
         if not self.grid:
             features = self.trunk(x)
-            return features, self.quality(features).squeeze(-1), self.correction(features)
+            return features, self.quality(features).squeeze(-1), self.correction(features), features
         features = self.trunk(x[:, :1])  # the image alone
         beside = self.offset(x) if self.offset is not None else register_grid(x)
-        if self.quality_dots:
+        n_dots = DOT_FEATURES * self.quality_dots + POSE_FEATURES * self.pose_dots
+        if n_dots:
             if dots is None:
-                raise ValueError("this policy's quality head sees the dot responses: pass dots (learn.dots)")
-            hidden = self.quality[0](features) + self.dots(dots)
+                raise ValueError(f"this policy's heads see the dot responses: pass dots (B, {n_dots}) "
+                                 f"(learn.dots.dot_responses with quality={self.quality_dots}, pose={self.pose_dots})")
+            dots = checked_responses(dots, n_dots)
+        if self.quality_dots:
+            hidden = self.quality[0](features) + self.dots(dots[:, :DOT_FEATURES])
             q_logit = self.quality[2](self.quality[1](hidden))
         else:
             q_logit = self.quality(features)
-        return features, q_logit.squeeze(-1), self.correction(torch.cat([features, beside], 1))
+        joined = torch.cat([features, beside], 1)
+        hidden = self.correction[0](joined)
+        if self.pose_dots:
+            hidden = hidden + self.pose(dots[:, n_dots - POSE_FEATURES:])
+        return joined, q_logit.squeeze(-1), self.correction[2](self.correction[1](hidden)), features
 
     def dot_parameters(self) -> list[nn.Parameter]:
-        """The dot responses' part of the quality head (empty without ``quality_dots``): trained at their own rate."""
-        return list(self.dots.parameters()) if self.dots is not None else []
+        """The heads' parts on the dot and pose responses (empty without either): trained at their own rate."""
+        return [p for part in (self.dots, self.pose) if part is not None for p in part.parameters()]
 
     def forward(self, x: torch.Tensor, dots: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Quality logits (B,) and normalised corrections (B, K); ``dots`` (B, 23) with ``quality_dots``."""
-        _, q_logit, correction = self._heads(x, dots)
+        """Quality logits (B,) and normalised corrections (B, K).
+
+        ``dots``: (B, 23) with ``quality_dots``, (B, 10) with ``pose_dots``, (B, 33) with both (that order).
+        """
+        _, q_logit, correction, _ = self._heads(x, dots)
         return q_logit, correction
 
     def forward_train(self, x: torch.Tensor, dots: torch.Tensor | None = None
-                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
-        """As :meth:`forward`, plus the training-only heads' logits.
+                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None,
+                                 torch.Tensor | None]:
+        """As :meth:`forward`, plus the training-only heads' outputs.
 
-        Those are the auxiliary defects (B, n_aux) and the image-only quality (B,), each ``None`` without its head.
+        Those are the auxiliary defects (B, n_aux), the image-only quality (B,) and the image-only
+        correction (B, K), each ``None`` without its head.
         """
-        features, q_logit, correction = self._heads(x, dots)
+        joined, q_logit, correction, features = self._heads(x, dots)
         aux = self.aux(features) if self.aux is not None else None
         image_q = self.image_quality(features).squeeze(-1) if self.image_quality is not None else None
-        return q_logit, correction, aux, image_q
+        image_c = self.image_correction(joined) if self.image_correction is not None else None
+        return q_logit, correction, aux, image_q, image_c
 
 
-TRAINING_ONLY = ("aux.", "image_quality.")  # heads the deployed policy is built without
+TRAINING_ONLY = ("aux.", "image_quality.", "image_correction.")  # heads the deployed policy is built without
 
 
 def deployed_state(state: dict) -> dict:
@@ -250,6 +298,7 @@ def deployed_policy(ck: dict) -> MultiHeadPolicy:
     """
     branch = branch_of(ck)
     model = MultiHeadPolicy(len(ck["components"]), pretrained=None, grid=branch is not None,
-                            grid_branch=branch or "registration", quality_dots=bool(ck.get("quality_dots", False)))
+                            grid_branch=branch or "registration", quality_dots=bool(ck.get("quality_dots", False)),
+                            pose_dots=bool(ck.get("pose_dots", False)))
     model.load_state_dict(deployed_state(ck["model"]))
     return model.eval()

@@ -149,7 +149,7 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     size = (int(cfg.input_size[0]), int(cfg.input_size[1]))
     plates = ds.plates() if cfg.expected_grid else None  # the expected grid's second channel (learn.grid)
     data = {split: TactileDataset(ds.split(split), list(cfg.components), size, plates, ds.window_mm(),
-                                  cfg.quality_dots)
+                                  cfg.quality_dots, cfg.pose_dots)
             for split in ("train", "validation", "test") if split in ds.info["splits"]}
     if "train" not in data or len(data["train"]) == 0:
         raise ValueError(f"dataset={app.dataset}: no training frames")
@@ -158,12 +158,13 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     n_aux = len(DEFECT_NAMES) if cfg.aux_defects > 0 else 0
     model = MultiHeadPolicy(len(cfg.components), pretrained=cfg.pretrained, n_aux=n_aux,
                             grid=cfg.expected_grid, grid_branch=cfg.grid_branch,
-                            quality_dots=cfg.quality_dots, image_quality=cfg.quality_dots).to(device)
+                            quality_dots=cfg.quality_dots, image_quality=cfg.quality_dots,
+                            pose_dots=cfg.pose_dots, image_correction=cfg.pose_dots).to(device)
     layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=layout)
     dots = {id(p) for p in model.dot_parameters()}
     groups = [{"params": [p for p in model.parameters() if id(p) not in dots], "lr_scale": 1.0}]
-    if dots:  # the quality head's dot responses: their own rate (learn.model)
+    if dots:  # the heads' dot and pose responses: their own rate (learn.model)
         groups.append({"params": model.dot_parameters(), "lr_scale": float(cfg.dots_lr_scale),
                        "lr": cfg.lr * cfg.dots_lr_scale})
     opt = torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -172,13 +173,13 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     if app.resume and app.finetune:  # the weights only: a new run on this dataset, losses its own
         ck = checkpoint.load(app.resume)
         checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid,
-                                    cfg.grid_branch, cfg.quality_dots)
+                                    cfg.grid_branch, cfg.quality_dots, cfg.pose_dots)
         model.load_state_dict(ck["model"])
         log.info("fine-tuning from the weights of %s (a new run: epoch 1, its own best)", app.resume)
     elif app.resume:
         ck = checkpoint.load(app.resume)
         checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid,
-                                    cfg.grid_branch, cfg.quality_dots)
+                                    cfg.grid_branch, cfg.quality_dots, cfg.pose_dots)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         torch.set_rng_state(ck["rng"]["torch"])
@@ -199,6 +200,7 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     meta = {"config": asdict(cfg), "s": s_np.tolist(), "components": list(cfg.components),
             "input_size": list(cfg.input_size), "expected_grid": bool(cfg.expected_grid),
             "grid_branch": cfg.grid_branch if cfg.expected_grid else None, "quality_dots": bool(cfg.quality_dots),
+            "pose_dots": bool(cfg.pose_dots),
             "window_mm": list(ds.window_mm()), "versions": {"torch": str(torch.__version__),
                                                               "python": platform.python_version()},
             "pretrained": model.pretrained, "dataset": str(app.dataset), "dataset_id": ds_id, "seed": app.seed,
@@ -221,12 +223,17 @@ def train(app: TrainAppConfig, out: Path) -> dict:
                         1 + math.cos(math.pi * (epoch + b / len(batches)) / cfg.epochs))
             img, q, du = data["train"][idx]
             if cfg.flip_augment:
-                img, du = flip_batch(img, du, list(cfg.components), flips)
+                img, du, dots = flip_batch(img, du, list(cfg.components), flips, data["train"].dots_of(idx),
+                                           data["train"].parity)
+            else:
+                dots = data["train"].dots_of(idx)
             img, q, du = img.to(device).contiguous(memory_format=layout), q.to(device), du.to(device)
-            q_logit, pred, aux, image_q = model.forward_train(img, _on(data["train"].dots_of(idx), device))
+            q_logit, pred, aux, image_q, image_c = model.forward_train(img, _on(dots, device))
             loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
             if image_q is not None:  # the paper's quality head on the trunk alone, training only (learn.model)
                 loss = loss + cfg.lambda_q * F.binary_cross_entropy_with_logits(image_q, q)
+            if image_c is not None:  # the correction head on the image alone, training only (learn.model)
+                loss = loss + cfg.lambda_u * multi_head_loss(q_logit, image_c, q, du, s, cfg.beta)[2]
             if aux is not None:  # privileged: which defects the inspector found (flips keep them)
                 loss = loss + cfg.aux_defects * F.binary_cross_entropy_with_logits(
                     aux, data["train"].defects[idx].to(device))

@@ -130,7 +130,7 @@ def diagnose(path: str, policy: str) -> dict:
     for split in [name for name in ("train", "validation", "test") if name in ds.info["splits"]]:
         arrays = ds.split(split)
         data = TactileDataset(arrays, list(ck["components"]), tuple(ck["input_size"]), plates, ds.window_mm(),
-                              bool(ck.get("quality_dots", False)))
+                              bool(ck.get("quality_dots", False)), bool(ck.get("pose_dots", False)))
         q_hat, du_hat = predict(model, data, np.asarray(ck["s"], np.float32), "cpu")
         target, rejected = data.action.numpy(), ~(arrays.quality > 0.5)
         by_language = {}
@@ -342,7 +342,7 @@ def train_variant(path: str, variant: str, size: tuple[int, int], epochs: int, l
             img, q, du = tr[idx]
             same = torch.Generator()
             same.set_state(flips.get_state())
-            img, du = flip_batch(img, du, COMPONENTS, flips)
+            img, du, _ = flip_batch(img, du, COMPONENTS, flips)
             q_logit, pred, dense = model.forward_dense(img.contiguous(memory_format=torch.channels_last))
             loss = multi_head_loss(q_logit, pred, q, du, s, lambda_q=lambda_q)[0]
             if targets is not None:  # the maps mirrored with their images: the same draws as flip_batch's

@@ -14,9 +14,9 @@ A checkpoint trained with ``train.expected_grid`` takes each image's location to
 (:class:`learn.closed_loop.strategies.Location`: the nominal plate, the line, the ideal pose the
 reader asked for): its expected dot grid (:mod:`learn.grid`, drawn once per location and kept) is the
 second channel, over the sensing region the checkpoint was trained on. One trained with
-``train.quality_dots`` also gets each image's dot responses (:func:`learn.dots.dot_responses`: the full
-image measured at its location's dot positions, moved by the registration of the two channels), each
-image's alone; a padded slot's are zeros.
+``train.quality_dots`` (``train.pose_dots``) also gets each image's dot (pose) responses
+(:func:`learn.dots.dot_responses`: the full image measured at its location's dot positions, moved by the
+registration of the two channels), each image's alone; a padded slot's are zeros.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import torch
 from torch.fx.experimental.optimization import fuse
 
 from learn.data import preprocess
-from learn.dots import DOT_FEATURES, dot_responses
+from learn.dots import dot_responses, responses_size
 from learn.grid import expected_grid
 from learn.model import deployed_policy, register_grid
 from plates.window import DEFAULT_REGION_MM
@@ -47,6 +47,7 @@ class Policy:
         self.device = torch.device(device)
         self.grid = bool(ck.get("expected_grid", False))
         self.quality_dots = bool(ck.get("quality_dots", False))
+        self.pose_dots = bool(ck.get("pose_dots", False))
         self.window_mm = tuple(float(v) for v in ck.get("window_mm", DEFAULT_REGION_MM))
         self._grids: dict[tuple, tuple] = {}
         model = deployed_policy(ck)  # the image (and grid) in, (q̂, Δû) out: no privileged head
@@ -86,13 +87,13 @@ class Policy:
                 if self.grid:
                     x[i, 1] = self.expected_grid(locations[start + i])
             dots = None
-            if self.quality_dots:
+            if self.quality_dots or self.pose_dots:
                 shift = register_grid(torch.from_numpy(x)).numpy()
-                dots = np.zeros((B, DOT_FEATURES), np.float32)
+                dots = np.zeros((B, responses_size(self.quality_dots, self.pose_dots)), np.float32)
                 for i, im in enumerate(chunk):
                     lc = locations[start + i]
                     dots[i] = dot_responses(im, lc.plate, int(lc.line), float(lc.ideal_T_PS[0, 3]), shift[i],
-                                            self.input_size, self.window_mm)
+                                            self.input_size, self.window_mm, self.quality_dots, self.pose_dots)
                 dots = torch.from_numpy(dots).to(self.device)
             with torch.no_grad():
                 xt = torch.from_numpy(x).to(self.device).contiguous(memory_format=torch.channels_last)

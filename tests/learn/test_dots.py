@@ -213,3 +213,150 @@ def test_training_with_dot_responses_gives_them_their_own_rate_and_records_it(qu
     assert policy.model.dots is not None
     with pytest.raises(ValueError, match="train.dots_lr_scale=0"):
         train_config("train.dots_lr_scale=0")
+
+
+def _graded(plate, shift_u=0.0) -> np.ndarray:
+    """A uint8 press whose dot patches grow down the window (0.5 → 0.9 of a radius) and brighten along it.
+
+    Every dot position lit, each patch moved ``shift_u`` of a radius along u from its disc's centre.
+    """
+    u, v, ru, _ = dot_positions(plate, 1, 40.0, FULL)
+    image = np.zeros(FULL[::-1], np.uint8)
+    span = v.max() - v.min()
+    for uu, vv in zip(u, v, strict=True):
+        r = ru * (0.5 + 0.4 * (vv - v.min()) / span)
+        grey = int(170 + 80 * uu / FULL[0])
+        cv2.circle(image, (round((uu + shift_u * ru) * 16), round(vv * 16)), round(r * 16), grey, -1,
+                   lineType=cv2.LINE_8, shift=4)
+    return image
+
+
+def test_the_pose_responses_grade_with_the_contacts_and_mirror_with_their_parity(en01):
+    """Patches growing down the window and brightening along it: the planes' slopes say so, and only they.
+
+    Mirrored along u or v (image and positions together), each response keeps or changes its sign as
+    POSE_PARITY says; a blank image has no contacts and flat planes; patches moved off their discs'
+    centres by 0.3 of a radius give that offset.
+    """
+    from learn.dots import POSE_FEATURES, POSE_PARITY, pose_measure
+
+    plate, _ = en01
+    u, v, ru, rv = dot_positions(plate, 1, 40.0, FULL)
+    mm = (24.5 / FULL[0], 15.0 / FULL[1])
+    image = _graded(plate)
+    f = pose_measure(image, u, v, ru, rv, mm)
+    assert f.shape == (POSE_FEATURES,) and f[0] == f[1] >= 12  # every whole disc is a contact
+    fill_mean, fill_du, fill_dv, grey_mean, grey_du, grey_dv, off_u, off_v = f[2:]
+    assert fill_mean * 170 / 255 < grey_mean < fill_mean * 250 / 255  # the disc: its patch and the dark around
+    assert 0.15 < fill_mean < 0.6 and fill_dv > 0.03 and abs(fill_du) < 0.1 * fill_dv  # grows down (along v)
+    # brighter along u by 80 / 255 over 24.5 mm, at the patches' share of each disc; along v the patches grow
+    assert grey_du == pytest.approx(fill_mean * 80 / 255 / 24.5, rel=0.3) and grey_dv > 0.5 * fill_dv
+    assert abs(off_u) < 0.05 and abs(off_v) < 0.05
+    for kind, image_m, u_m, v_m in (("hflip", image[:, ::-1], FULL[0] - 1 - u, v),
+                                    ("vflip", image[::-1], u, FULL[1] - 1 - v)):
+        got = pose_measure(np.ascontiguousarray(image_m), u_m, v_m, ru, rv, mm)
+        np.testing.assert_allclose(got, f * POSE_PARITY[kind], atol=2e-3)
+    blank = pose_measure(np.zeros_like(image), u, v, ru, rv, mm)
+    assert blank[0] == 0 and blank[1] == f[1] and not blank[2:].any()
+    moved = pose_measure(_graded(plate, shift_u=0.3), u, v, ru, rv, mm)
+    assert moved[8] == pytest.approx(0.3, abs=0.05) and abs(moved[9]) < 0.05
+    # in dot_responses: after the dot responses, or alone
+    both = dot_responses(image, plate, 1, 40.0, (0.0, 0.0), SIZE, quality=True, pose=True)
+    assert np.array_equal(both[DOT_FEATURES:], f)
+    assert np.array_equal(both[:DOT_FEATURES], dot_responses(image, plate, 1, 40.0, (0.0, 0.0), SIZE))
+    assert np.array_equal(dot_responses(image, plate, 1, 40.0, (0.0, 0.0), SIZE, quality=False, pose=True), f)
+
+
+def _mirror(t: torch.Tensor, h: bool, v: bool) -> torch.Tensor:
+    t = t.flip(-1) if h else t
+    return t.flip(-2) if v else t
+
+
+def test_flips_mirror_the_responses_by_their_parity_with_the_same_draws():
+    """flip_batch with responses: the images and corrections as without them; the responses signed by parity."""
+    from learn.data import flip_batch
+    from learn.dots import POSE_FEATURES, responses_parity
+
+    comps = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg"]
+    img = torch.randn(64, 1, 3, 4, generator=torch.Generator().manual_seed(1))
+    du = torch.randn(64, 5, generator=torch.Generator().manual_seed(2))
+    dots = torch.randn(64, DOT_FEATURES + POSE_FEATURES, generator=torch.Generator().manual_seed(3))
+    parity = {kind: responses_parity(True, True, kind) for kind in ("hflip", "vflip")}
+    plain = flip_batch(img, du, comps, torch.Generator().manual_seed(0))
+    out_img, out_du, out_dots = flip_batch(img, du, comps, torch.Generator().manual_seed(0), dots, parity)
+    assert torch.equal(out_img, plain[0]) and torch.equal(out_du, plain[1])
+    kinds = set()
+    for i in range(64):
+        (h, v), = [(h, v) for h in (False, True) for v in (False, True)
+                   if torch.equal(out_img[i], _mirror(img[i], h, v))]  # the random images have no symmetry
+        sign = np.ones(DOT_FEATURES + POSE_FEATURES, np.float32)
+        for on, kind in ((h, "hflip"), (v, "vflip")):
+            if on:
+                sign = sign * parity[kind]
+        assert torch.equal(out_dots[i], dots[i] * torch.from_numpy(sign))
+        kinds.add((h, v))
+    assert len(kinds) == 4  # all four mirrorings drawn
+    assert (parity["hflip"][:DOT_FEATURES] == 1).all() and (parity["vflip"][:DOT_FEATURES] == 1).all()
+    assert (parity["hflip"] == -1).sum() == (parity["vflip"] == -1).sum() == 3
+
+
+def test_a_pose_policy_s_correction_sees_the_pose_responses_and_training_records_it(quick_dataset, tmp_path):
+    """train.pose_dots: the correction head moves with the pose responses, the quality head does not.
+
+    Training gives their part the dots' rate, fits the image-only correction head beside it and records
+    pose_dots; the closed loop builds the model without that head and batches bit for bit; a policy given
+    the wrong number of responses, a config without the grid and a checkpoint of the other kind are refused.
+    """
+    from learn import checkpoint
+    from learn.closed_loop.policy import Policy
+    from learn.closed_loop.strategies import Location
+    from learn.config import TrainConfig
+    from learn.dots import POSE_FEATURES
+    from learn.model import MultiHeadPolicy
+    from learn.train import train
+    from tests.learn.test_train_cli import train_config
+
+    torch.manual_seed(3)
+    m = MultiHeadPolicy(5, pretrained=None, grid=True, quality_dots=True, pose_dots=True).eval()
+    x = torch.rand(2, 2, 64, 112)
+    dots = torch.rand(2, DOT_FEATURES + POSE_FEATURES)
+    other = dots.clone()
+    other[:, DOT_FEATURES:] += 1.0
+    with torch.no_grad():
+        (qa, ca), (qb, cb) = m(x, dots), m(x, other)
+    assert torch.equal(qa, qb) and not torch.allclose(ca, cb)
+    with pytest.raises(ValueError, match="see 33 responses per image"):
+        m(x, dots[:, :DOT_FEATURES])
+    with pytest.raises(ValueError, match="pose_dots=true needs train.expected_grid=true"):
+        TrainConfig(pose_dots=True, expected_grid=False)
+
+    root, _ = quick_dataset
+    cfg = train_config(f"dataset={root / 'dataset'}", "train.epochs=1", "train.input_size=[112,64]",
+                       "train.batch_size=4", "train.max_batches_per_epoch=3", "progress=false",
+                       "train.pretrained=null", "record=false", "train.quality_dots=true", "train.pose_dots=true")
+    train(cfg, tmp_path)
+    ck = checkpoint.load(tmp_path / "last.pt")
+    assert ck["pose_dots"] is True and ck["quality_dots"] is True
+    groups = ck["optimizer"]["param_groups"]
+    assert len(groups) == 2 and len(groups[1]["params"]) == 6  # the dots' and the pose's batch norm and layer
+    assert groups[1]["lr"] == pytest.approx(50 * groups[0]["lr"], rel=1e-12)
+    with pytest.raises(checkpoint.CheckpointError, match="train.pose_dots=True, but this run uses "
+                                                          "train.pose_dots=False"):
+        checkpoint.check_compatible(ck, list(ck["components"]), [112, 64], "p.pt", True, "registration", True, False)
+    # the image-only correction head beside it is trained and left out of the deployed policy
+    assert any(k.startswith("image_correction.") for k in ck["model"])
+    policy = Policy(ck, batch_size=4)
+    assert policy.model.pose is not None and policy.model.image_correction is None
+    from expert.dataset import BrailleDataset
+
+    ds = BrailleDataset(root / "dataset")
+    arrays, plates = ds.split("train"), ds.plates()
+    locs = []
+    for k in range(5):
+        T = np.eye(4)
+        T[:3, 3] = [float(arrays.x_mm[k]), plates[arrays.plate_id[k]].lines[int(arrays.line[k])].y_mm, -0.2]
+        locs.append(Location(plates[arrays.plate_id[k]], int(arrays.line[k]), 0, T, np.zeros(6)))
+    images = [arrays.images[k] for k in range(5)]
+    alone = [policy(im, lc) for im, lc in zip(images, locs, strict=True)]
+    for (qa, da), (qb, db) in zip(alone, policy.batch(images, locs), strict=True):
+        assert qa == qb and np.array_equal(da, db)

@@ -211,7 +211,8 @@ def test_flip_batch_negates_the_flipped_components_reproducibly():
 
     img = torch.arange(64 * 3 * 4, dtype=torch.float32).reshape(64, 1, 3, 4)
     du = torch.randn(64, 5, generator=torch.Generator().manual_seed(1))
-    out_img, out_du = flip_batch(img, du, COMPONENTS, torch.Generator().manual_seed(0))
+    out_img, out_du, none = flip_batch(img, du, COMPONENTS, torch.Generator().manual_seed(0))
+    assert none is None
     again = flip_batch(img, du, COMPONENTS, torch.Generator().manual_seed(0))
     assert torch.equal(out_img, again[0]) and torch.equal(out_du, again[1])
     seen = set()

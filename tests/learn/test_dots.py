@@ -188,22 +188,28 @@ def test_a_dots_policy_s_quality_head_sees_the_grid_and_batches_bit_for_bit(en01
     checkpoint.check_compatible(ck, comps, [224, 128], "d.pt", True, "registration", True)
 
 
+def _quick_train(quick_dataset, tmp_path, *overrides: str) -> dict:
+    """Three batches of one epoch with the dot responses on the quick dataset: the last checkpoint."""
+    from learn import checkpoint
+    from learn.train import train
+    from tests.learn.test_train_cli import train_config
+
+    root, _ = quick_dataset
+    train(train_config(f"dataset={root / 'dataset'}", "train.epochs=1", "train.input_size=[112,64]",
+                       "train.batch_size=4", "train.max_batches_per_epoch=3", "progress=false",
+                       "train.pretrained=null", "record=false", "train.quality_dots=true", *overrides), tmp_path)
+    return checkpoint.load(tmp_path / "last.pt")
+
+
 def test_training_with_dot_responses_gives_them_their_own_rate_and_records_it(quick_dataset, tmp_path):
     """train.quality_dots: two optimiser groups, the dots' at dots_lr_scale × the cosine's rate.
 
     The checkpoint records quality_dots and the closed loop builds the same model from it.
     """
-    from learn import checkpoint
     from learn.closed_loop.policy import Policy
-    from learn.train import train
     from tests.learn.test_train_cli import train_config
 
-    root, _ = quick_dataset
-    cfg = train_config(f"dataset={root / 'dataset'}", "train.epochs=1", "train.input_size=[112,64]",
-                       "train.batch_size=4", "train.max_batches_per_epoch=3", "progress=false",
-                       "train.pretrained=null", "record=false", "train.quality_dots=true", "train.dots_lr_scale=20")
-    train(cfg, tmp_path)
-    ck = checkpoint.load(tmp_path / "last.pt")
+    ck = _quick_train(quick_dataset, tmp_path, "train.dots_lr_scale=20")
     assert ck["quality_dots"] is True
     groups = ck["optimizer"]["param_groups"]
     assert len(groups) == 2 and groups[0]["lr"] > 0
@@ -312,9 +318,7 @@ def test_a_pose_policy_s_correction_sees_the_pose_responses_and_training_records
     from learn.closed_loop.strategies import Location
     from learn.config import TrainConfig
     from learn.dots import POSE_FEATURES
-    from learn.model import MultiHeadPolicy
-    from learn.train import train
-    from tests.learn.test_train_cli import train_config
+    from learn.model import MultiHeadPolicy, deployed_policy
 
     torch.manual_seed(3)
     m = MultiHeadPolicy(5, pretrained=None, grid=True, quality_dots=True, pose_dots=True).eval()
@@ -330,12 +334,8 @@ def test_a_pose_policy_s_correction_sees_the_pose_responses_and_training_records
     with pytest.raises(ValueError, match="pose_dots=true needs train.expected_grid=true"):
         TrainConfig(pose_dots=True, expected_grid=False)
 
+    ck = _quick_train(quick_dataset, tmp_path, "train.pose_dots=true")
     root, _ = quick_dataset
-    cfg = train_config(f"dataset={root / 'dataset'}", "train.epochs=1", "train.input_size=[112,64]",
-                       "train.batch_size=4", "train.max_batches_per_epoch=3", "progress=false",
-                       "train.pretrained=null", "record=false", "train.quality_dots=true", "train.pose_dots=true")
-    train(cfg, tmp_path)
-    ck = checkpoint.load(tmp_path / "last.pt")
     assert ck["pose_dots"] is True and ck["quality_dots"] is True
     groups = ck["optimizer"]["param_groups"]
     assert len(groups) == 2 and len(groups[1]["params"]) == 6  # the dots' and the pose's batch norm and layer
@@ -346,7 +346,7 @@ def test_a_pose_policy_s_correction_sees_the_pose_responses_and_training_records
     # the image-only correction head beside it is trained and left out of the deployed policy
     assert any(k.startswith("image_correction.") for k in ck["model"])
     policy = Policy(ck, batch_size=4)
-    assert policy.model.pose is not None and policy.model.image_correction is None
+    assert policy.model.pose is not None and deployed_policy(ck).image_correction is None
     from expert.dataset import BrailleDataset
 
     ds = BrailleDataset(root / "dataset")

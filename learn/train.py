@@ -117,7 +117,9 @@ def check_resume(ck: dict, app: TrainAppConfig, ds_id: str) -> None:
     if ck.get("dataset_id") != ds_id:
         problems.append(f"dataset: checkpoint {str(ck.get('dataset_id'))[:12]}… ({ck.get('dataset')}) vs "
                         f"{ds_id[:12]}… ({app.dataset})")
-    recorded = {k: v for k, v in dict(ck.get("config", {})).items() if k not in RESUMABLE_CHANGES}
+    # a field added since the checkpoint was written is one its run had at the default (each new input is off)
+    recorded = asdict(TrainConfig()) | dict(ck.get("config", {}))
+    recorded = {k: v for k, v in recorded.items() if k not in RESUMABLE_CHANGES}
     now = {k: v for k, v in asdict(app.train).items() if k not in RESUMABLE_CHANGES}
     if recorded != now:
         problems.append("train." + differences(recorded, now).replace("; ", "; train."))

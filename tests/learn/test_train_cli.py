@@ -85,6 +85,18 @@ def test_resume_continues_from_the_last_epoch(short_run, synthetic_dataset, tmp_
 
     with pytest.raises(CheckpointError, match=r"train.input_size: \[112, 64\] → \[64, 64\].*finetune=true"):
         train(wrong, tmp_path / "x")
+    # a checkpoint written before a field existed (here train.pose_dots) ran it at its default: it resumes
+    from learn import checkpoint
+
+    ck = checkpoint.load(out / "last.pt")
+    del ck["config"]["pose_dots"]
+    checkpoint.save(tmp_path / "older" / "last.pt", ck)
+    checkpoint.save(tmp_path / "older" / "policy.pt", checkpoint.load(out / "policy.pt"))  # the best so far
+    older = train_config(f"dataset={synthetic_dataset}", *NO_GRID, "train.epochs=3", "train.input_size=[112,64]",
+                         "train.batch_size=4", "progress=false", "train.pretrained=null",
+                         f"resume={tmp_path / 'older' / 'last.pt'}")
+    train(older, tmp_path / "y")
+    assert (tmp_path / "y" / "curves.csv").read_text().strip().splitlines()[-1].startswith("3,")
 
 
 def test_resume_refuses_another_dataset_unless_fine_tuning(short_run, tmp_path):

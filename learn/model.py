@@ -72,7 +72,7 @@ from torch import nn
 
 from learn.checkpoint import branch_of
 from learn.config import GRID_BRANCHES
-from learn.dots import DOT_FEATURES, POSE_FEATURES
+from learn.dots import DOT_FEATURES, POSE_FEATURES, responses_size
 
 log = logging.getLogger(__name__)
 RESNET18_FILE = "resnet18-f37072fd.pth"  # torchvision's ImageNet-1k weights file name (IMAGENET1K_V1)
@@ -238,7 +238,7 @@ class MultiHeadPolicy(nn.Module):
             return features, self.quality(features).squeeze(-1), self.correction(features), features
         features = self.trunk(x[:, :1])  # the image alone
         beside = self.offset(x) if self.offset is not None else register_grid(x)
-        n_dots = DOT_FEATURES * self.quality_dots + POSE_FEATURES * self.pose_dots
+        n_dots = responses_size(self.quality_dots, self.pose_dots)
         if n_dots:
             if dots is None:
                 raise ValueError(f"this policy's heads see the dot responses: pass dots (B, {n_dots}) "

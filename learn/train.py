@@ -164,9 +164,9 @@ def train(app: TrainAppConfig, out: Path) -> dict:
                             pose_dots=cfg.pose_dots, image_correction=cfg.pose_dots).to(device)
     layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=layout)
-    dots = {id(p) for p in model.dot_parameters()}
-    groups = [{"params": [p for p in model.parameters() if id(p) not in dots], "lr_scale": 1.0}]
-    if dots:  # the heads' dot and pose responses: their own rate (learn.model)
+    own_rate = {id(p) for p in model.dot_parameters()}
+    groups = [{"params": [p for p in model.parameters() if id(p) not in own_rate], "lr_scale": 1.0}]
+    if own_rate:  # the heads' dot and pose responses: their own rate (learn.model)
         groups.append({"params": model.dot_parameters(), "lr_scale": float(cfg.dots_lr_scale),
                        "lr": cfg.lr * cfg.dots_lr_scale})
     opt = torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -225,12 +225,12 @@ def train(app: TrainAppConfig, out: Path) -> dict:
                         1 + math.cos(math.pi * (epoch + b / len(batches)) / cfg.epochs))
             img, q, du = data["train"][idx]
             if cfg.flip_augment:
-                img, du, dots = flip_batch(img, du, list(cfg.components), flips, data["train"].dots_of(idx),
+                img, du, responses = flip_batch(img, du, list(cfg.components), flips, data["train"].dots_of(idx),
                                            data["train"].parity)
             else:
-                dots = data["train"].dots_of(idx)
+                responses = data["train"].dots_of(idx)
             img, q, du = img.to(device).contiguous(memory_format=layout), q.to(device), du.to(device)
-            q_logit, pred, aux, image_q, image_c = model.forward_train(img, _on(dots, device))
+            q_logit, pred, aux, image_q, image_c = model.forward_train(img, _on(responses, device))
             loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
             if image_q is not None:  # the paper's quality head on the trunk alone, training only (learn.model)
                 loss = loss + cfg.lambda_q * F.binary_cross_entropy_with_logits(image_q, q)

@@ -50,6 +50,10 @@ class TrainConfig:
     # their parts of the heads learn at this multiple of lr (fixed measurements of unit scale need
     # larger weights than the trunk's rate reaches in a short schedule; learn.model)
     dots_lr_scale: float = 50.0
+    # after training, the kept weights' batch-norm statistics recomputed over the training images (one pass,
+    # mirrored as in training, a cumulative average: torch.optim.swa_utils.update_bn) instead of the running
+    # averages of the last ≈ 10 batches; false: the running ones (the paper)
+    precise_bn: bool = False
 
     def __post_init__(self) -> None:
         if len(self.input_size) != 2 or not all(16 <= v <= 2048 for v in self.input_size):

@@ -71,9 +71,9 @@ def r2(pred: np.ndarray, true: np.ndarray) -> float:
     return 1.0 - ss_res / ss_tot if ss_tot > 0 else float("nan")
 
 
-def table1(q_hat: np.ndarray, q_true: np.ndarray, du_pred: np.ndarray, du_true: np.ndarray,
-           components: list[str], tau: float = 0.8) -> dict:
-    """All Table I metrics; ``du_*`` are (N, K) in mm/deg over the components named."""
+def point_metrics(q_hat: np.ndarray, q_true: np.ndarray, du_pred: np.ndarray, du_true: np.ndarray,
+                  components: list[str], tau: float = 0.8) -> dict:
+    """The Table I metrics and the per-component MAE and R² (``du_*``: (N, K) mm/deg over ``components``)."""
     f1, err = f1_and_error(q_hat, q_true, tau)
     rej = np.asarray(q_true) < 0.5
     P, T = np.asarray(du_pred)[rej], np.asarray(du_true)[rej]
@@ -88,10 +88,50 @@ def table1(q_hat: np.ndarray, q_true: np.ndarray, du_pred: np.ndarray, du_true: 
     out["per_component"] = {c: {"mae": round(float(np.abs(P[:, k] - T[:, k]).mean()), 4) if len(P) else None,
                                 "r2": None if not r2s or np.isnan(r2s[k]) else round(r2s[k], 4)}
                             for k, c in enumerate(components)}
+    return out
+
+
+def table1(q_hat: np.ndarray, q_true: np.ndarray, du_pred: np.ndarray, du_true: np.ndarray,
+           components: list[str], tau: float = 0.8) -> dict:
+    """All Table I metrics; ``du_*`` are (N, K) in mm/deg over the components named."""
+    out = point_metrics(q_hat, q_true, du_pred, du_true, components, tau)
     out["n_test_images"] = len(q_true)
-    out["n_rejected"] = int(rej.sum())
+    out["n_rejected"] = int((np.asarray(q_true) < 0.5).sum())
     out["quality_pr"] = precision_recall(q_hat, q_true)
     return out
+
+
+TABLE1_KEYS = ("quality_f1", "quality_error", "pos_mae_mm", "roll_mae_deg", "pitch_mae_deg", "mean_r2")
+
+
+def table1_intervals(q_hat: np.ndarray, q_true: np.ndarray, du_pred: np.ndarray, du_true: np.ndarray,
+                     components: list[str], groups: np.ndarray, tau: float = 0.8, n_resamples: int = 1000,
+                     level: float = 0.95, seed: int = 0) -> dict:
+    """Percentile bootstrap intervals of the Table I metrics over the test *groups* (``{metric: [lo, hi]}``).
+
+    A group's frames are one location's presses and share its plate, text and placement, so they are not
+    independent draws: whole groups are resampled with replacement (:func:`scipy.stats.bootstrap`), and
+    the interval says how far the metric moves with which locations happened to be tested. It does not
+    cover the other plates that could have been chosen, nor the training seed (docs/results.md).
+    """
+    from scipy.stats import bootstrap
+
+    _, inverse = np.unique(np.asarray(groups), return_inverse=True)
+    members = [np.flatnonzero(inverse == g) for g in range(inverse.max() + 1)] if len(inverse) else []
+    if len(members) < 2:
+        return {k: None for k in TABLE1_KEYS}
+    q_hat, q_true, du_pred, du_true = (np.asarray(a) for a in (q_hat, q_true, du_pred, du_true))
+
+    def statistic(sample: np.ndarray) -> np.ndarray:
+        rows = np.concatenate([members[int(g)] for g in sample])
+        m = point_metrics(q_hat[rows], q_true[rows], du_pred[rows], du_true[rows], components, tau)
+        return np.array([np.nan if m[k] is None else m[k] for k in TABLE1_KEYS], float)
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ci = bootstrap((np.arange(len(members)),), statistic, vectorized=False, n_resamples=n_resamples,
+                       confidence_level=level, method="percentile", random_state=np.random.default_rng(seed))
+    return {k: None if not np.isfinite([lo, hi]).all() else [round(float(lo), 4), round(float(hi), 4)]
+            for k, lo, hi in zip(TABLE1_KEYS, ci.confidence_interval.low, ci.confidence_interval.high, strict=True)}
 
 
 def table1_markdown(ours: dict, profile: str) -> str:
@@ -99,13 +139,19 @@ def table1_markdown(ours: dict, profile: str) -> str:
     names = {"quality_f1": "Quality F1 (%)", "quality_error": "Quality error (%)", "pos_mae_mm": "Pos. MAE (mm)",
              "roll_mae_deg": "Roll MAE (°)", "pitch_mae_deg": "Pitch MAE (°)", "mean_r2": "Mean R²"}
     lines = [f"# Table I — offline evaluation on held-out plates ({profile})", "",
-             "| metric | paper | braille-twin | meets the paper |", "|---|---|---|---|"]
+             "| metric | paper | braille-twin | 95 % interval (test groups resampled) | meets the paper |",
+             "|---|---|---|---|---|"]
+    intervals = ours.get("interval_95") or {}
     for key, label in names.items():
-        v = ours.get(key)
+        v, ci = ours.get(key), intervals.get(key)
         meets = "—" if v is None else ("yes" if (v >= PAPER_TABLE1[key] if HIGHER_IS_BETTER[key]
                                                  else v <= PAPER_TABLE1[key]) else "no")
-        lines.append(f"| {label} | {PAPER_TABLE1[key]} | {'—' if v is None else v} | {meets} |")
+        interval = "—" if ci is None else f"{ci[0]} – {ci[1]}"
+        lines.append(f"| {label} | {PAPER_TABLE1[key]} | {'—' if v is None else v} | {interval} | {meets} |")
     lines += ["", f"{ours['n_test_images']} test images ({ours['n_rejected']} rejected)."]
+    if intervals:
+        lines += ["", "The interval resamples the test groups (locations) with replacement; it does not cover "
+                  "another choice of test plates or another training seed (docs/results.md)."]
     pr = ours.get("quality_pr")
     if pr:
         lines += ["", f"Quality head, threshold-free: ROC AUC {pr['roc_auc']}, average precision "

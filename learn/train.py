@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812 - the usual alias
+from torch.optim.swa_utils import update_bn
 from tqdm import tqdm
 
 from common.io import atomic_write_json, sha256
@@ -30,7 +31,7 @@ from learn import checkpoint
 from learn.config import TrainAppConfig, TrainConfig
 from learn.data import GroupBalancedSampler, TactileDataset, flip_batch
 from learn.loss import multi_head_loss
-from learn.metrics import table1, table1_markdown
+from learn.metrics import table1, table1_intervals, table1_markdown
 from learn.model import MultiHeadPolicy
 
 log = logging.getLogger(__name__)
@@ -91,6 +92,41 @@ def predict(model, dataset: TactileDataset, s: np.ndarray, device, batch_size: i
 
 # training fields a resumed run may change: how long it runs and where (the rest must be the checkpoint's)
 RESUMABLE_CHANGES = ("epochs", "device", "threads", "max_batches_per_epoch")
+
+
+class _WithResponses(torch.nn.Module):
+    """The policy called on ``{"image", "responses"}``: :func:`update_bn` hands each batch to the model whole."""
+
+    def __init__(self, model: torch.nn.Module):
+        super().__init__()
+        self.model = model
+
+    def forward(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.model(batch["image"], batch["responses"])
+
+
+def precise_bn_statistics(model, dataset: TactileDataset, cfg: TrainConfig, seed: int, device, layout) -> None:
+    """Recompute every batch norm's statistics of ``model`` over ``dataset`` (``train.precise_bn``).
+
+    One pass in the training's batches and mirroring (seeded by ``seed``), averaged over all of them
+    (:func:`torch.optim.swa_utils.update_bn`), in place of the running averages, which weigh the last ≈ 10
+    batches of a still-moving network. Deterministic for a dataset, config and seed; ``model`` ends in eval mode.
+    """
+    flips = torch.Generator().manual_seed(seed * 1000 + 999_983)
+    sampler = GroupBalancedSampler(dataset.quality.numpy(), dataset.groups, cfg.batch_size, seed)
+    sampler.set_epoch(cfg.epochs)  # an order of its own, drawn like an epoch's
+
+    def batches():
+        for idx in sampler:
+            img, _, du = dataset[idx]
+            responses = dataset.dots_of(idx)
+            if cfg.flip_augment:
+                img, du, responses = flip_batch(img, du, list(cfg.components), flips, responses, dataset.parity)
+            yield {"image": img.to(device).contiguous(memory_format=layout), "responses": _on(responses, device)}
+
+    with torch.no_grad():
+        update_bn(batches(), _WithResponses(model))
+    model.eval()
 
 
 def dataset_id(dataset: str | Path) -> str:
@@ -276,11 +312,20 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     # Table I on the held-out test plates with the best checkpoint
     best_ck = checkpoint.load(out / "policy.pt")
     model.load_state_dict(best_ck["model"])
+    if cfg.precise_bn and best_ck.get("bn_statistics") != "precise":
+        t0 = time.perf_counter()
+        precise_bn_statistics(model, data["train"], cfg, app.seed, device, layout)
+        log.info("precise batch-norm statistics of epoch %d's weights over the training images (%.1f s)",
+                 int(best_ck["epoch"]) + 1, time.perf_counter() - t0)
+        best_ck |= {"model": model.state_dict(), "bn_statistics": "precise"}
+        checkpoint.save(out / "policy.pt", best_ck)
     test = data.get("test")
     if test is None or len(test) == 0:
         raise ValueError(f"dataset={app.dataset}: no test frames for Table I")
     q_hat, du_hat = predict(model, test, s_np, device)
     result = table1(q_hat, test.quality.numpy(), du_hat, test.action.numpy(), list(cfg.components), cfg.tau_q)
+    result["interval_95"] = table1_intervals(q_hat, test.quality.numpy(), du_hat, test.action.numpy(),
+                                             list(cfg.components), test.groups, cfg.tau_q, seed=app.seed)
     result |= {"profile": cfg.profile, "best_epoch": int(best_ck["epoch"]) + 1, "epochs": cfg.epochs,
                "input_size": list(cfg.input_size), "device": str(device), "pretrained": model.pretrained,
                "train_images": len(data["train"]), "validation_images": len(val) if val is not None else 0}

@@ -93,6 +93,33 @@ def test_metrics_against_hand_computed_values():
     assert t["pitch_mae_deg"] == pytest.approx(0.0) and t["n_rejected"] == 2
 
 
+def test_table1_intervals_resample_whole_groups():
+    """Resampling groups, not frames, gives the interval of which locations were tested.
+
+    Two groups of 20 frames, one predicted exactly and one 0.3 mm off: a quarter of the resamples are the
+    good group twice (MAE 0) and a quarter the bad one twice (0.3 mm), so the 95 % interval runs from 0 to
+    0.3; resampling frames would give a narrow interval around 0.15.
+    """
+    from learn.metrics import table1_intervals
+
+    n = 20
+    groups = np.repeat([7, 3], n)
+    q = np.zeros(2 * n)
+    q_hat = np.full(2 * n, 0.1)
+    rng = np.random.default_rng(0)
+    du_true = rng.normal(0, 0.5, (2 * n, 5))
+    du_pred = du_true.copy()
+    du_pred[n:, :3] += 0.3
+    ci = table1_intervals(q_hat, q, du_pred, du_true, COMPONENTS, groups, n_resamples=999, seed=1)
+    assert ci["pos_mae_mm"] == pytest.approx([0.0, 0.3], abs=1e-9)
+    assert ci["roll_mae_deg"] == [0.0, 0.0] and ci["quality_f1"] is not None
+    assert ci == table1_intervals(q_hat, q, du_pred, du_true, COMPONENTS, groups, n_resamples=999, seed=1)
+    # with every frame its own group the interval narrows around the point value
+    frames = table1_intervals(q_hat, q, du_pred, du_true, COMPONENTS, np.arange(2 * n), n_resamples=999, seed=1)
+    assert 0.05 < frames["pos_mae_mm"][0] < 0.15 < frames["pos_mae_mm"][1] < 0.25
+    assert table1_intervals(q_hat, q, du_pred, du_true, COMPONENTS, np.zeros(2 * n))["mean_r2"] is None
+
+
 def test_precision_recall_and_auc_against_hand_computed_values():
     from learn.metrics import precision_recall
 

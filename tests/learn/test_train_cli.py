@@ -30,6 +30,7 @@ def test_profiles_and_validation():
     assert train_config().train.channels_last and not paper.channels_last  # the CPU profile's faster layout
     assert train_config().train.expected_grid and not paper.expected_grid  # the paper's model sees the image only
     assert train_config().train.grid_branch == "registration"
+    assert train_config().train.precise_bn and not paper.precise_bn  # the paper's running batch-norm statistics
     assert train_config().train.quality_dots and not paper.quality_dots  # the paper's quality head: the image only
     with pytest.raises(ValueError, match="train.grid_branch='flow': allowed registration, stem"):
         train_config("train.grid_branch=flow")
@@ -219,3 +220,44 @@ def test_the_pipelines_training_is_braille_trains_profile_exactly(profile):
         alone = OmegaConf.to_container(compose("train", overrides=[f"train={profile}"]).train)
     assert piped == alone
     assert piped["channels_last"] is (profile == "cpu") and piped["profile"] == profile
+
+
+def test_precise_bn_keeps_the_mean_statistics_of_one_pass_over_the_training_images(synthetic_dataset, tmp_path):
+    """train.precise_bn: the kept weights' batch norms hold the average over one pass, not the last batches'."""
+    import numpy as np
+    import torch
+
+    from expert.dataset import BrailleDataset
+    from learn import checkpoint
+    from learn.data import GroupBalancedSampler, TactileDataset
+    from learn.metrics import table1
+    from learn.model import deployed_policy
+    from learn.train import precise_bn_statistics, predict
+
+    cfg = train_config(f"dataset={synthetic_dataset}", *NO_GRID, "train.epochs=1", "train.input_size=[112,64]",
+                       "train.batch_size=4", "progress=false", "train.pretrained=null", "record=false",
+                       "train.precise_bn=true", "train.flip_augment=false", "train.channels_last=false")
+    result = train(cfg, tmp_path)
+    ck, last = checkpoint.load(tmp_path / "policy.pt"), checkpoint.load(tmp_path / "last.pt")
+    assert ck["bn_statistics"] == "precise" and "bn_statistics" not in last
+    # one epoch: the kept weights are the last ones; only the statistics moved
+    assert ck["epoch"] == last["epoch"] == 0
+    assert torch.equal(ck["model"]["trunk.conv1.weight"], last["model"]["trunk.conv1.weight"])
+    assert not torch.allclose(ck["model"]["trunk.bn1.running_mean"], last["model"]["trunk.bn1.running_mean"])
+    # the first batch norm's mean is the mean over the pass's batches of conv1's per-channel batch mean
+    data = TactileDataset(BrailleDataset(synthetic_dataset).split("train"), list(cfg.train.components), (112, 64))
+    sampler = GroupBalancedSampler(data.quality.numpy(), data.groups, 4, cfg.seed)
+    sampler.set_epoch(cfg.train.epochs)
+    model = deployed_policy(last)
+    with torch.no_grad():
+        means = [model.trunk.conv1(data[idx][0]).mean((0, 2, 3)) for idx in sampler]
+    assert torch.allclose(ck["model"]["trunk.bn1.running_mean"], torch.stack(means).mean(0), atol=1e-5)
+    # the pass is deterministic, and Table I is the precise checkpoint's
+    precise_bn_statistics(model, data, cfg.train, cfg.seed, "cpu", torch.contiguous_format)
+    for name, value in model.state_dict().items():
+        if "running" in name:
+            assert torch.equal(value, ck["model"][name]), name
+    test = TactileDataset(BrailleDataset(synthetic_dataset).split("test"), list(cfg.train.components), (112, 64))
+    q_hat, du_hat = predict(deployed_policy(ck), test, np.asarray(ck["s"], np.float32), "cpu")
+    assert table1(q_hat, test.quality.numpy(), du_hat, test.action.numpy(), list(cfg.train.components),
+                  0.8)["mean_r2"] == result["mean_r2"]

@@ -94,6 +94,19 @@ def predict(model, dataset: TactileDataset, s: np.ndarray, device, batch_size: i
 RESUMABLE_CHANGES = ("epochs", "device", "threads", "max_batches_per_epoch")
 
 
+def training_batch(dataset: TactileDataset, idx, cfg: TrainConfig, flips: torch.Generator, device, layout
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Frames ``idx`` as training sees them: images (in ``layout``), q*, Δu* and responses, on ``device``.
+
+    Mirrored with ``train.flip_augment``, the draws from ``flips``.
+    """
+    img, q, du = dataset[idx]
+    responses = dataset.dots_of(idx)
+    if cfg.flip_augment:
+        img, du, responses = flip_batch(img, du, list(cfg.components), flips, responses, dataset.parity)
+    return img.to(device).contiguous(memory_format=layout), q.to(device), du.to(device), _on(responses, device)
+
+
 class _WithResponses(torch.nn.Module):
     """The policy called on ``{"image", "responses"}``: :func:`update_bn` hands each batch to the model whole."""
 
@@ -118,11 +131,8 @@ def precise_bn_statistics(model, dataset: TactileDataset, cfg: TrainConfig, seed
 
     def batches():
         for idx in sampler:
-            img, _, du = dataset[idx]
-            responses = dataset.dots_of(idx)
-            if cfg.flip_augment:
-                img, du, responses = flip_batch(img, du, list(cfg.components), flips, responses, dataset.parity)
-            yield {"image": img.to(device).contiguous(memory_format=layout), "responses": _on(responses, device)}
+            img, _, _, responses = training_batch(dataset, idx, cfg, flips, device, layout)
+            yield {"image": img, "responses": responses}
 
     with torch.no_grad():
         update_bn(batches(), _WithResponses(model))
@@ -208,17 +218,14 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     opt = torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
     start, best = 0, math.inf
     history: list[dict] = []
-    if app.resume and app.finetune:  # the weights only: a new run on this dataset, losses its own
+    if app.resume:
         ck = checkpoint.load(app.resume)
         checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid,
                                     cfg.grid_branch, cfg.quality_dots, cfg.pose_dots)
         model.load_state_dict(ck["model"])
+    if app.resume and app.finetune:  # the weights only: a new run on this dataset, losses its own
         log.info("fine-tuning from the weights of %s (a new run: epoch 1, its own best)", app.resume)
     elif app.resume:
-        ck = checkpoint.load(app.resume)
-        checkpoint.check_compatible(ck, list(cfg.components), list(cfg.input_size), app.resume, cfg.expected_grid,
-                                    cfg.grid_branch, cfg.quality_dots, cfg.pose_dots)
-        model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         torch.set_rng_state(ck["rng"]["torch"])
         start, best, history = ck["epoch"] + 1, ck["best_val_loss"], list(ck.get("history", []))
@@ -259,14 +266,8 @@ def train(app: TrainAppConfig, out: Path) -> dict:
                 for group in opt.param_groups:
                     group["lr"] = group.get("lr_scale", 1.0) * cfg.lr * 0.5 * (
                         1 + math.cos(math.pi * (epoch + b / len(batches)) / cfg.epochs))
-            img, q, du = data["train"][idx]
-            if cfg.flip_augment:
-                img, du, responses = flip_batch(img, du, list(cfg.components), flips, data["train"].dots_of(idx),
-                                           data["train"].parity)
-            else:
-                responses = data["train"].dots_of(idx)
-            img, q, du = img.to(device).contiguous(memory_format=layout), q.to(device), du.to(device)
-            q_logit, pred, aux, image_q, image_c = model.forward_train(img, _on(responses, device))
+            img, q, du, responses = training_batch(data["train"], idx, cfg, flips, device, layout)
+            q_logit, pred, aux, image_q, image_c = model.forward_train(img, responses)
             loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
             if image_q is not None:  # the paper's quality head on the trunk alone, training only (learn.model)
                 loss = loss + cfg.lambda_q * F.binary_cross_entropy_with_logits(image_q, q)

@@ -31,6 +31,9 @@ class TrainConfig:
     max_batches_per_epoch: int | None = None
     flip_augment: bool = False  # mirror training images along x / y with their corrections (learn.data.flip_batch)
     schedule: str = "constant"  # learning rate: constant (the paper) or cosine (to 0 over the epochs)
+    # the cosine's length in epochs (null: epochs): longer than epochs stops training part of the way
+    # down, at lr·½(1 + cos(π·epochs/schedule_epochs)); a run's epochs follow the same rates either way
+    schedule_epochs: int | None = None
     # privileged supervision, training only: weight of a BCE head on which of the five defects the twin's
     # inspector found in the image (0: off, the paper's two heads only); the deployed policy has no such head
     aux_defects: float = 0.0
@@ -82,6 +85,9 @@ class TrainConfig:
             raise ValueError(f"train.dots_lr_scale={self.dots_lr_scale}: allowed 0 < value <= 1000")
         if self.schedule not in ("constant", "cosine"):
             raise ValueError(f"train.schedule={self.schedule!r}: allowed constant, cosine")
+        if self.schedule_epochs is not None and not self.epochs <= self.schedule_epochs <= 1000:
+            raise ValueError(f"train.schedule_epochs={self.schedule_epochs}: allowed null or "
+                             f"train.epochs ({self.epochs}) .. 1000")
         if not 0 < self.tau_q < 1:
             raise ValueError(f"train.tau_q={self.tau_q}: allowed 0 < value < 1")
         if self.device not in ("auto", "cpu", "cuda") and not self.device.startswith("cuda:"):

@@ -114,8 +114,9 @@ def measure(bright: np.ndarray, u: np.ndarray, v: np.ndarray, ru: float, rv: flo
     per_blob = np.bincount(b_of, minlength=n_blob)
     disc_area = np.bincount(d_of, weights=barea[b_of], minlength=n) / nominal
     has_blob = np.bincount(d_of, minlength=n) > 0
-    pixels = np.bincount(owner.ravel(), minlength=n + 1)[1:]
-    lit = np.bincount(owner.ravel(), weights=bright.ravel(), minlength=n + 1)[1:]
+    flat_owner = owner.ravel()
+    pixels = np.bincount(flat_owner, minlength=n + 1)[1:]
+    lit = np.bincount(flat_owner[bright.ravel() > 0], minlength=n + 1)[1:]  # counts: a weighted bincount's sums
     fill = np.divide(lit, pixels, out=np.zeros(n), where=pixels > 0)
 
     k = 0

@@ -252,6 +252,7 @@ def train(app: TrainAppConfig, out: Path) -> dict:
             "finetuned_from": str(app.resume) if app.resume and app.finetune else None}
     val = data.get("validation")
     flips = torch.Generator().manual_seed(app.seed * 1000 + start)  # augmentation draws, reproducible per run
+    span = cfg.schedule_epochs or cfg.epochs  # the cosine's length (train.schedule_epochs)
     for epoch in range(start, cfg.epochs):
         t0 = time.perf_counter()
         model.train()
@@ -262,10 +263,10 @@ def train(app: TrainAppConfig, out: Path) -> dict:
             batches = batches[: cfg.max_batches_per_epoch]
         bar = tqdm(batches, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not app.progress)
         for b, idx in enumerate(bar):
-            if cfg.schedule == "cosine":  # from lr to 0 over the whole schedule, per batch (resume-safe)
+            if cfg.schedule == "cosine":  # from lr towards 0 over the schedule's span, per batch (resume-safe)
                 for group in opt.param_groups:
                     group["lr"] = group.get("lr_scale", 1.0) * cfg.lr * 0.5 * (
-                        1 + math.cos(math.pi * (epoch + b / len(batches)) / cfg.epochs))
+                        1 + math.cos(math.pi * (epoch + b / len(batches)) / span))
             img, q, du, responses = training_batch(data["train"], idx, cfg, flips, device, layout)
             q_logit, pred, aux, image_q, image_c = model.forward_train(img, responses)
             loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)

@@ -167,6 +167,44 @@ def test_cosine_schedule_decays_the_learning_rate_per_batch(synthetic_dataset, t
     assert lr < 1e-3 * 0.2
 
 
+def test_a_longer_cosine_stops_part_of_the_way_down_and_its_epochs_are_the_longer_run_s(synthetic_dataset,
+                                                                                         tmp_path, monkeypatch):
+    """train.schedule_epochs=2 with one epoch: the two-epoch run's first epoch, stopped at half the peak."""
+    import math
+
+    import torch
+
+    from learn import checkpoint
+    from learn.data import GroupBalancedSampler, TactileDataset
+
+    common = (f"dataset={synthetic_dataset}", *NO_GRID, "train.input_size=[112,64]", "train.batch_size=4",
+              "progress=false", "train.pretrained=null", "record=false", "train.schedule=cosine", "train.lr=1e-3")
+    train(train_config(*common, "train.epochs=1", "train.schedule_epochs=2"), tmp_path / "part")
+    part = checkpoint.load(tmp_path / "part" / "last.pt")
+    ds = TactileDataset.from_path(str(synthetic_dataset), "train", ["x_mm"], (16, 16))
+    n = len(GroupBalancedSampler(ds.quality.numpy(), ds.groups, 4))
+    lr = part["optimizer"]["param_groups"][0]["lr"]  # the epoch's last batch, on a two-epoch cosine
+    assert lr == pytest.approx(1e-3 * 0.5 * (1 + math.cos(math.pi * ((n - 1) / n) / 2)), rel=1e-9)
+    assert lr > 1e-3 * 0.4  # a one-epoch cosine would be near 0 here
+    # its weights are the two-epoch run's after its first epoch, bit for bit
+    saved = {}
+    save = checkpoint.save
+
+    def keep_first(path, payload):
+        if payload["epoch"] == 0 and path.name == "last.pt":
+            saved["model"] = {k: v.clone() for k, v in payload["model"].items()}
+        save(path, payload)
+
+    monkeypatch.setattr(checkpoint, "save", keep_first)
+    train(train_config(*common, "train.epochs=2"), tmp_path / "whole")
+    assert all(torch.equal(part["model"][k], saved["model"][k]) for k in saved["model"])
+    train(train_config(*common, "train.epochs=1"), tmp_path / "short")  # and a one-epoch cosine's are not
+    assert not torch.equal(checkpoint.load(tmp_path / "short" / "last.pt")["model"]["trunk.conv1.weight"],
+                           part["model"]["trunk.conv1.weight"])
+    with pytest.raises(ValueError, match=r"train.schedule_epochs=3: allowed null or train.epochs \(4\)"):
+        train_config("train.epochs=4", "train.schedule_epochs=3")
+
+
 def test_privileged_defect_head_trains_the_trunk_and_is_not_deployed(short_run, synthetic_dataset, tmp_path):
     """train.aux_defects adds a training-only head on the inspector's defects; the closed loop never sees it."""
     import numpy as np

@@ -203,6 +203,12 @@ def test_a_longer_cosine_stops_part_of_the_way_down_and_its_epochs_are_the_longe
                            part["model"]["trunk.conv1.weight"])
     with pytest.raises(ValueError, match=r"train.schedule_epochs=3: allowed null or train.epochs \(4\)"):
         train_config("train.epochs=4", "train.schedule_epochs=3")
+    # a folder trained before the field existed (its record without it) is this config's while it is null
+    from learn.train import train_fingerprint
+
+    assert "train.schedule_epochs" not in train_fingerprint(train_config(*common, "train.epochs=2"), "d")
+    assert train_fingerprint(train_config(*common, "train.epochs=2", "train.schedule_epochs=3"),
+                             "d")["train.schedule_epochs"] == 3
 
 
 def test_privileged_defect_head_trains_the_trunk_and_is_not_deployed(short_run, synthetic_dataset, tmp_path):

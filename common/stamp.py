@@ -15,6 +15,11 @@ re-run into the same folder:
   two ways on: ``out_dir=`` another folder, or ``overwrite=true`` (the folder's contents are removed
   and the run starts afresh);
 * a folder with outputs but no record (an older version, another tool) is treated the same way.
+
+A field added to a config after a folder was recorded is absent from its record: the run had the
+field's default (each new field defaults to the behaviour before it), so a record that differs from
+the config only by fields it lacks, each at its schema default now, is this config's run (the record
+is kept as it was).
 """
 
 from __future__ import annotations
@@ -51,16 +56,34 @@ def flatten(tree, prefix: str = "") -> dict:
     return out
 
 
-def fingerprint(cfg, exclude: Iterable[str] = (), extra: dict | None = None) -> dict:
+class Fingerprint(dict):
+    """A run's flattened config (a plain ``dict`` to JSON) that also knows its schema's defaults."""
+
+    def __init__(self, config: dict, defaults: dict):
+        super().__init__(config)
+        self.defaults = defaults
+
+
+def fingerprint(cfg, exclude: Iterable[str] = (), extra: dict | None = None) -> Fingerprint:
     """The flattened config of a run: ``cfg`` (a structured config) minus ``exclude`` plus ``extra``.
 
     ``exclude`` names keys or key prefixes (``"record"`` drops ``record``; ``"llm"`` drops ``llm.*``).
+    Its ``defaults`` are the same keys of ``type(cfg)``'s schema at their defaults (module doc).
     """
-    flat = flatten(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True))
     drop = tuple(ALWAYS_EXCLUDED) + tuple(exclude)
-    kept = {k: v for k, v in flat.items()
-            if not any(k == d or k.startswith(d + ".") or k.endswith("." + d) for d in drop)}
-    return kept | (extra or {})
+
+    def kept(tree: dict) -> dict:
+        return {k: v for k, v in flatten(tree).items()
+                if not any(k == d or k.startswith(d + ".") or k.endswith("." + d) for d in drop)}
+
+    defaults = kept(OmegaConf.to_container(OmegaConf.structured(type(cfg)), resolve=False, throw_on_missing=False))
+    return Fingerprint(kept(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)) | (extra or {}), defaults)
+
+
+def _without_new_defaults(recorded: dict, config: dict) -> dict:
+    """``config`` less the fields ``recorded`` lacks that are at their schema default (module doc)."""
+    defaults = getattr(config, "defaults", {})
+    return {k: v for k, v in config.items() if k in recorded or k not in defaults or defaults[k] != v}
 
 
 def config_hash(config: dict) -> str:
@@ -115,7 +138,8 @@ def check(folder: Path, stage: str, config: dict) -> bool | None:
         in_flight = _stamp_in_flight(folder)
         rec = read_stamp(folder)
         if rec is not None:
-            if rec.get("stage") == stage and rec.get("hash") == config_hash(config):
+            if rec.get("stage") == stage and rec.get("hash") in (
+                    config_hash(config), config_hash(_without_new_defaults(rec.get("config", {}), config))):
                 return True
             what = (f"another {stage} config: {differences(rec.get('config', {}), config)}"
                     if rec.get("stage") == stage else f"a {rec.get('stage')!r} run, not {stage!r}")

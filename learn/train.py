@@ -147,16 +147,10 @@ def dataset_id(dataset: str | Path) -> str:
     return sha256(path)
 
 
-# training fields added after runs were recorded, whose null is the behaviour before them: left out of a
-# run's record while null, so that a folder trained before the field still matches (resumes, is kept)
-UNRECORDED_WHILE_NULL = ("train.schedule_epochs",)
-
-
 def train_fingerprint(app: TrainAppConfig, ds_id: str) -> dict:
     """What a training run's outputs depend on (:mod:`common.stamp`): the config and the dataset's identity."""
-    stamp = fingerprint(app, exclude=("dataset", "resume", "finetune", "record", "threads"),
-                        extra={"dataset_id": ds_id})
-    return {k: v for k, v in stamp.items() if not (k in UNRECORDED_WHILE_NULL and v is None)}
+    return fingerprint(app, exclude=("dataset", "resume", "finetune", "record", "threads"),
+                       extra={"dataset_id": ds_id})
 
 
 def check_resume(ck: dict, app: TrainAppConfig, ds_id: str) -> None:

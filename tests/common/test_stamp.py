@@ -1,5 +1,6 @@
 """Run records: a shard that starts while another writes the shared record waits for it."""
 
+import json
 import threading
 import time
 
@@ -36,3 +37,36 @@ def test_outputs_without_a_record_are_refused(tmp_path):
     with pytest.raises(RunMismatchError, match="another collect config: seed"):
         atomic_write_json(tmp_path / STAMP, {"stage": "collect", "hash": "h", "config": {"seed": 1}})
         check(tmp_path, "collect", {"seed": 0})
+
+
+def test_a_record_made_before_a_field_existed_matches_while_the_field_is_at_its_default(tmp_path):
+    """A field added since the record (absent from it) ran at its schema default; set otherwise, it differs."""
+    from dataclasses import dataclass, field
+
+    from common.stamp import fingerprint
+
+    @dataclass
+    class Inner:
+        rate: float = 0.1
+        added: int | None = None  # the field the record predates
+
+    @dataclass
+    class Run:
+        seed: int = 0
+        inner: Inner = field(default_factory=Inner)
+        out_dir: str = "x"
+
+    now = fingerprint(Run(seed=3), extra={"data_id": "abc"})
+    assert now == {"seed": 3, "inner.rate": 0.1, "inner.added": None, "data_id": "abc"}
+    assert now.defaults == {"seed": 0, "inner.rate": 0.1, "inner.added": None}
+    old = {k: v for k, v in now.items() if k != "inner.added"}
+    atomic_write_json(tmp_path / STAMP, {"stage": "train", "hash": config_hash(old), "config": old})
+    assert check(tmp_path, "train", now) is True
+    assert claim(tmp_path, "train", now) is True and "inner.added" not in json.loads((tmp_path / STAMP).read_text())[
+        "config"]  # the record kept as it was
+    with pytest.raises(RunMismatchError, match=r"inner.added: '\(absent\)' → 5"):
+        check(tmp_path, "train", fingerprint(Run(seed=3, inner=Inner(added=5)), extra={"data_id": "abc"}))
+    with pytest.raises(RunMismatchError, match=r"seed: 3 → 4"):  # a field the record has still counts
+        check(tmp_path, "train", fingerprint(Run(seed=4), extra={"data_id": "abc"}))
+    with pytest.raises(RunMismatchError, match="inner.added"):  # without the schema's defaults: as before
+        check(tmp_path, "train", dict(now))

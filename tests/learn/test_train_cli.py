@@ -204,11 +204,17 @@ def test_a_longer_cosine_stops_part_of_the_way_down_and_its_epochs_are_the_longe
     with pytest.raises(ValueError, match=r"train.schedule_epochs=3: allowed null or train.epochs \(4\)"):
         train_config("train.epochs=4", "train.schedule_epochs=3")
     # a folder trained before the field existed (its record without it) is this config's while it is null
+    from common.stamp import STAMP, RunMismatchError, check, config_hash
     from learn.train import train_fingerprint
 
-    assert "train.schedule_epochs" not in train_fingerprint(train_config(*common, "train.epochs=2"), "d")
-    assert train_fingerprint(train_config(*common, "train.epochs=2", "train.schedule_epochs=3"),
-                             "d")["train.schedule_epochs"] == 3
+    now = train_fingerprint(train_config(*common, "train.epochs=2"), "d")
+    old = {k: v for k, v in now.items() if k != "train.schedule_epochs"}
+    (tmp_path / "older").mkdir()
+    (tmp_path / "older" / STAMP).write_text(json.dumps({"stage": "train", "hash": config_hash(old), "config": old}))
+    assert check(tmp_path / "older", "train", now) is True
+    with pytest.raises(RunMismatchError, match="train.schedule_epochs"):
+        check(tmp_path / "older", "train", train_fingerprint(train_config(*common, "train.epochs=2",
+                                                                          "train.schedule_epochs=3"), "d"))
 
 
 def test_privileged_defect_head_trains_the_trunk_and_is_not_deployed(short_run, synthetic_dataset, tmp_path):

@@ -40,6 +40,7 @@ standard deviation of Δu* over the *rejected training* frames: the paper's norm
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import logging
@@ -58,6 +59,8 @@ import pyarrow.parquet as pq
 from common.io import atomic_write_bytes, atomic_write_json, public_mode, sha256, verify_checksums
 from plates.io import plate_from_dict
 from plates.window import DEFAULT_REGION_MM
+from twin.contact import ContactConfig, ideal_T_PS_at
+from twin.kinematics import matrix_to_pose, pose_delta
 
 CODEBASE_VERSION = "v3.0"
 DATA_FILE = "data/chunk-000/file-000.parquet"
@@ -284,6 +287,7 @@ class SplitArrays:
     plate_id: np.ndarray  # (N,) str
     line: np.ndarray | None = None  # (N,) int64, the line read
     x_mm: np.ndarray | None = None  # (N,) float64, the location's window centre on the line (P, its episode's)
+    T_PS: np.ndarray | None = None  # (N, 4, 4) float64, the true sensor pose in P (``sim.T_PS``: privileged)
 
 
 class BrailleDataset:
@@ -313,9 +317,9 @@ class BrailleDataset:
         prov = self.provenance
         if not isinstance(prov.get("plates"), dict):
             raise DatasetError(f"{self.root}: meta/provenance.json names no plates, and the expected grid "
-                               "(train.expected_grid, the cpu profile) is drawn from them; a dataset of "
-                               "braille-collect has them, for another train with train.expected_grid=false "
-                               "train.quality_dots=false")
+                               "(train.expected_grid) and the true pose (train.aux_pose) of the cpu profile are "
+                               "drawn from them; a dataset of braille-collect has them, for another train with "
+                               "train.expected_grid=false train.quality_dots=false train.aux_pose=0")
         return {pid: plate_from_dict(d) for pid, d in prov["plates"].items()}
 
     def window_mm(self) -> tuple[float, float]:
@@ -350,7 +354,33 @@ class BrailleDataset:
             plate_id=np.array(t.column("plate_id").to_pylist()),
             line=np.array(t.column("line").to_pylist(), np.int64),
             x_mm=np.array([x_of[e] for e in episodes], np.float64),
+            T_PS=np.array(t.column("sim.T_PS").to_pylist(), np.float64).reshape(-1, 4, 4),
         )
+
+    def contact_config(self) -> ContactConfig:
+        """The collection's contact rule (``twin.contact``: the ideal depth a location was demonstrated at)."""
+        fields = self.provenance.get("config", {}).get("twin", {}).get("contact", {})
+        known = {f.name for f in dataclasses.fields(ContactConfig)}
+        return ContactConfig(**{k: v for k, v in fields.items() if k in known})
+
+    def true_pose_error(self, arrays: SplitArrays, plates: dict | None = None) -> np.ndarray:
+        """``(N, 6)``: each frame's true contact offset to its location's ideal contact, in P (mm, deg).
+
+        ``pose_delta(true pose, ideal pose)`` of ``sim.T_PS`` and :func:`twin.contact.ideal_T_PS_at` under
+        the collection's contact rule: what the twin knows and an expert does not (Δu* is the expert's
+        noisy, quantised answer to it). Privileged — for training-only supervision, never a policy input.
+        """
+        if arrays.T_PS is None or arrays.line is None or arrays.x_mm is None:
+            raise ValueError("the true pose error needs each frame's sim.T_PS, line and window (SplitArrays)")
+        plates = self.plates() if plates is None else plates
+        contact = self.contact_config()
+        ideal: dict[tuple, np.ndarray] = {}
+        out = np.zeros((len(arrays.T_PS), 6))
+        for i, key in enumerate(zip(arrays.plate_id.tolist(), arrays.line.tolist(), arrays.x_mm.tolist(), strict=True)):
+            if key not in ideal:
+                ideal[key] = matrix_to_pose(ideal_T_PS_at(plates[key[0]], int(key[1]), float(key[2]), contact))
+            out[i] = pose_delta(matrix_to_pose(arrays.T_PS[i]), ideal[key])
+        return out
 
 
 def validate_dataset(root: Path, images: bool = True) -> list[str]:

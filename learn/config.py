@@ -37,6 +37,10 @@ class TrainConfig:
     # privileged supervision, training only: weight of a BCE head on which of the five defects the twin's
     # inspector found in the image (0: off, the paper's two heads only); the deployed policy has no such head
     aux_defects: float = 0.0
+    # privileged supervision, training only: weight of a head regressing each training frame's true contact
+    # offset to its location's ideal contact (the twin's sim.T_PS, accepted frames too; Δu* is the expert's
+    # noisy, quantised answer to it), on the correction head's inputs; 0: off. The deployed policy has no such head
+    aux_pose: float = 0.0
     channels_last: bool = False  # train in channels-last layout (CPU: 1.25–1.8× images/s, benchmarks/learn.py)
     # the location's expected dot grid as a second input, seen by the correction head only (learn.grid,
     # learn.model): the x part of Δu* is not in one image (docs/results.md); false: the paper's model
@@ -70,6 +74,8 @@ class TrainConfig:
             raise ValueError(f"train.batch_size={self.batch_size}: allowed 2..4096")
         if not 0 <= self.aux_defects < 100:
             raise ValueError(f"train.aux_defects={self.aux_defects}: allowed 0 <= value < 100")
+        if not 0 <= self.aux_pose < 100:
+            raise ValueError(f"train.aux_pose={self.aux_pose}: allowed 0 <= value < 100")
         for name in ("lr", "weight_decay", "beta"):
             if not 0 < getattr(self, name) < 10:
                 raise ValueError(f"train.{name}={getattr(self, name)}: allowed 0 < value < 10")

@@ -72,12 +72,14 @@ class TactileDataset(Dataset):
     region ``window_mm``; C = 2). With ``dots`` (and/or ``pose``) as well, :attr:`dots` holds each frame's
     dot (pose) responses (:func:`learn.dots.dot_responses` of its full image at its location, moved by the
     registration of its two channels; ``None`` without), which :meth:`dots_of` hands to the model beside
-    the images, and :attr:`parity` their signs under the training's flips.
+    the images, and :attr:`parity` their signs under the training's flips. With ``pose_error`` (the
+    frames' true contact offsets, (N, 6): :meth:`expert.dataset.BrailleDataset.true_pose_error`),
+    :attr:`pose_error` holds its components for training-only supervision (``train.aux_pose``).
     """
 
     def __init__(self, arrays: SplitArrays, components: list[str], input_size: tuple[int, int],
                  plates: dict | None = None, window_mm: tuple[float, float] = DEFAULT_REGION_MM,
-                 dots: bool = False, pose: bool = False):
+                 dots: bool = False, pose: bool = False, pose_error: np.ndarray | None = None):
         unknown = [c for c in components if c not in POSE_NAMES]
         if unknown:
             raise ValueError(f"train.components: unknown {unknown}; allowed {POSE_NAMES}")
@@ -99,6 +101,9 @@ class TactileDataset(Dataset):
         self.action = torch.from_numpy(arrays.action[:, cols].astype(np.float32))
         self.defects = torch.from_numpy((np.asarray(arrays.defects) > 0).astype(np.float32))  # (N, 5) present?
         self.groups = arrays.episode_index.copy()
+        # privileged, training only: the true contact offsets (N, K) of the components (BrailleDataset.true_pose_error)
+        self.pose_error = (None if pose_error is None
+                           else torch.from_numpy(np.asarray(pose_error)[:, cols].astype(np.float32)))
 
     def __len__(self) -> int:
         return len(self.quality)

@@ -172,7 +172,8 @@ class MultiHeadPolicy(nn.Module):
 
     def __init__(self, n_components: int = 5, in_channels: int = 1, pretrained: str | None = None, hidden: int = 256,
                  n_aux: int = 0, grid: bool = False, grid_branch: str = "registration", quality_dots: bool = False,
-                 image_quality: bool = False, pose_dots: bool = False, image_correction: bool = False):
+                 image_quality: bool = False, pose_dots: bool = False, image_correction: bool = False,
+                 aux_pose: bool = False):
         super().__init__()
         if grid and grid_branch not in GRID_BRANCHES:
             raise ValueError(f"train.grid_branch={grid_branch!r}: allowed {list(GRID_BRANCHES)}")
@@ -221,6 +222,10 @@ class MultiHeadPolicy(nn.Module):
         # deployed policy is built without it (learn.closed_loop.policy drops its weights)
         self.aux = (nn.Sequential(nn.Linear(512, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, n_aux))
                     if n_aux else None)
+        # training only: the true contact offset of every frame (accepted ones too), on the correction head's
+        # inputs — what the twin knows of the pose and Δu* answers with an expert's noise (learn.train)
+        self.aux_pose = (nn.Sequential(nn.Linear(512 + extra, hidden), nn.ReLU(inplace=True),
+                                       nn.Linear(hidden, n_components)) if aux_pose else None)
         # training only, beside a quality head that sees the dot responses: the paper's quality head on the
         # trunk alone, so that the trunk keeps learning what the image says about the contact (depth, tilt)
         # once the responses explain the verdict (without it z and roll R² fell by 0.06 and 0.05)
@@ -269,20 +274,22 @@ class MultiHeadPolicy(nn.Module):
 
     def forward_train(self, x: torch.Tensor, dots: torch.Tensor | None = None
                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None,
-                                 torch.Tensor | None]:
+                                 torch.Tensor | None, torch.Tensor | None]:
         """As :meth:`forward`, plus the training-only heads' outputs.
 
-        Those are the auxiliary defects (B, n_aux), the image-only quality (B,) and the image-only
-        correction (B, K), each ``None`` without its head.
+        Those are the auxiliary defects (B, n_aux), the image-only quality (B,), the image-only
+        correction (B, K) and the true contact offset (B, K, normalised), each ``None`` without its head.
         """
         joined, q_logit, correction, features = self._heads(x, dots)
         aux = self.aux(features) if self.aux is not None else None
         image_q = self.image_quality(features).squeeze(-1) if self.image_quality is not None else None
         image_c = self.image_correction(joined) if self.image_correction is not None else None
-        return q_logit, correction, aux, image_q, image_c
+        pose = self.aux_pose(joined) if self.aux_pose is not None else None
+        return q_logit, correction, aux, image_q, image_c, pose
 
 
-TRAINING_ONLY = ("aux.", "image_quality.", "image_correction.")  # heads the deployed policy is built without
+# heads the deployed policy is built without
+TRAINING_ONLY = ("aux.", "aux_pose.", "image_quality.", "image_correction.")
 
 
 def deployed_state(state: dict) -> dict:

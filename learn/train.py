@@ -95,16 +95,24 @@ RESUMABLE_CHANGES = ("epochs", "device", "threads", "max_batches_per_epoch")
 
 
 def training_batch(dataset: TactileDataset, idx, cfg: TrainConfig, flips: torch.Generator, device, layout
-                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
-    """Frames ``idx`` as training sees them: images (in ``layout``), q*, Δu* and responses, on ``device``.
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+    """Frames ``idx`` as training sees them: images (in ``layout``), q*, Δu*, responses and true offsets.
 
-    Mirrored with ``train.flip_augment``, the draws from ``flips``.
+    On ``device``; the responses (the true contact offsets) ``None`` for a dataset built without them.
+    Mirrored with ``train.flip_augment``, the draws from ``flips`` (the offsets' signs as Δu*'s).
     """
     img, q, du = dataset[idx]
     responses = dataset.dots_of(idx)
+    error = None if dataset.pose_error is None else dataset.pose_error[idx]
     if cfg.flip_augment:
-        img, du, responses = flip_batch(img, du, list(cfg.components), flips, responses, dataset.parity)
-    return img.to(device).contiguous(memory_format=layout), q.to(device), du.to(device), _on(responses, device)
+        names = list(cfg.components)
+        if error is not None:  # mirrored with the same draws as Δu*, by the same rule
+            du, names = torch.cat([du, error], 1), names + names
+        img, du, responses = flip_batch(img, du, names, flips, responses, dataset.parity)
+        if error is not None:
+            du, error = du[:, : len(cfg.components)], du[:, len(cfg.components) :]
+    return (img.to(device).contiguous(memory_format=layout), q.to(device), du.to(device), _on(responses, device),
+            _on(error, device))
 
 
 class _WithResponses(torch.nn.Module):
@@ -131,7 +139,7 @@ def precise_bn_statistics(model, dataset: TactileDataset, cfg: TrainConfig, seed
 
     def batches():
         for idx in sampler:
-            img, _, _, responses = training_batch(dataset, idx, cfg, flips, device, layout)
+            img, _, _, responses, _ = training_batch(dataset, idx, cfg, flips, device, layout)
             yield {"image": img, "responses": responses}
 
     with torch.no_grad():
@@ -196,18 +204,27 @@ def train(app: TrainAppConfig, out: Path) -> dict:
     ds = BrailleDataset(app.dataset)
     size = (int(cfg.input_size[0]), int(cfg.input_size[1]))
     plates = ds.plates() if cfg.expected_grid else None  # the expected grid's second channel (learn.grid)
-    data = {split: TactileDataset(ds.split(split), list(cfg.components), size, plates, ds.window_mm(),
-                                  cfg.quality_dots, cfg.pose_dots)
-            for split in ("train", "validation", "test") if split in ds.info["splits"]}
+    data = {}
+    for split in ("train", "validation", "test"):
+        if split in ds.info["splits"]:
+            arrays = ds.split(split)
+            error = (ds.true_pose_error(arrays, plates) if cfg.aux_pose > 0 and split == "train"
+                     else None)  # privileged, training only
+            data[split] = TactileDataset(arrays, list(cfg.components), size, plates, ds.window_mm(),
+                                         cfg.quality_dots, cfg.pose_dots, error)
     if "train" not in data or len(data["train"]) == 0:
         raise ValueError(f"dataset={app.dataset}: no training frames")
     s_np = normaliser(ds, list(cfg.components))
     s = torch.from_numpy(s_np).to(device)
+    # the true offsets' own normaliser: their spread over every training frame (accepted ones too)
+    s_pose = (torch.clamp(data["train"].pose_error.std(0), min=1e-6).to(device)
+              if data["train"].pose_error is not None else None)
     n_aux = len(DEFECT_NAMES) if cfg.aux_defects > 0 else 0
     model = MultiHeadPolicy(len(cfg.components), pretrained=cfg.pretrained, n_aux=n_aux,
                             grid=cfg.expected_grid, grid_branch=cfg.grid_branch,
                             quality_dots=cfg.quality_dots, image_quality=cfg.quality_dots,
-                            pose_dots=cfg.pose_dots, image_correction=cfg.pose_dots).to(device)
+                            pose_dots=cfg.pose_dots, image_correction=cfg.pose_dots,
+                            aux_pose=cfg.aux_pose > 0).to(device)
     layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=layout)
     own_rate = {id(p) for p in model.dot_parameters()}
@@ -267,8 +284,8 @@ def train(app: TrainAppConfig, out: Path) -> dict:
                 for group in opt.param_groups:
                     group["lr"] = group.get("lr_scale", 1.0) * cfg.lr * 0.5 * (
                         1 + math.cos(math.pi * (epoch + b / len(batches)) / span))
-            img, q, du, responses = training_batch(data["train"], idx, cfg, flips, device, layout)
-            q_logit, pred, aux, image_q, image_c = model.forward_train(img, responses)
+            img, q, du, responses, error = training_batch(data["train"], idx, cfg, flips, device, layout)
+            q_logit, pred, aux, image_q, image_c, pose = model.forward_train(img, responses)
             loss, l_q, l_u = multi_head_loss(q_logit, pred, q, du, s, cfg.beta, cfg.lambda_q, cfg.lambda_u)
             if image_q is not None:  # the paper's quality head on the trunk alone, training only (learn.model)
                 loss = loss + cfg.lambda_q * F.binary_cross_entropy_with_logits(image_q, q)
@@ -277,6 +294,9 @@ def train(app: TrainAppConfig, out: Path) -> dict:
             if aux is not None:  # privileged: which defects the inspector found (flips keep them)
                 loss = loss + cfg.aux_defects * F.binary_cross_entropy_with_logits(
                     aux, data["train"].defects[idx].to(device))
+            if pose is not None:  # privileged: the true contact offset of every frame (learn.model)
+                loss = loss + cfg.aux_pose * F.smooth_l1_loss(pose, error / s_pose, beta=cfg.beta,
+                                                              reduction="none").sum(1).mean()
             if not torch.isfinite(loss):
                 raise FloatingPointError(
                     f"non-finite loss {loss.item()} at epoch {epoch + 1}, batch {b} (frames {idx}); lower train.lr "

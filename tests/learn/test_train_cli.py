@@ -7,8 +7,9 @@ from common.app import to_object
 from learn.config import TrainAppConfig
 from learn.train import train
 
-# the synthetic dataset has no plates to draw the expected grid from, nor to measure the dot responses at
-NO_GRID = ("train.expected_grid=false", "train.quality_dots=false")
+# the synthetic dataset has no plates to draw the expected grid from, to measure the dot responses at, nor to
+# place the true pose's ideal contacts on
+NO_GRID = ("train.expected_grid=false", "train.quality_dots=false", "train.aux_pose=0")
 
 
 def train_config(*overrides) -> TrainAppConfig:
@@ -32,6 +33,7 @@ def test_profiles_and_validation():
     assert train_config().train.grid_branch == "registration"
     assert train_config().train.precise_bn and not paper.precise_bn  # the paper's running batch-norm statistics
     assert train_config().train.quality_dots and not paper.quality_dots  # the paper's quality head: the image only
+    assert train_config().train.aux_pose == 1.0 and paper.aux_pose == 0  # the paper's supervision: q* and Δu* only
     with pytest.raises(ValueError, match="train.grid_branch='flow': allowed registration, stem"):
         train_config("train.grid_branch=flow")
 

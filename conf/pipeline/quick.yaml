@@ -14,7 +14,7 @@ collect:
 train:
   record: false
   train: {profile: quick, input_size: [112, 64], epochs: 1, batch_size: 4, pretrained: null, flip_augment: true,
-          schedule: cosine, expected_grid: true, quality_dots: true, aux_pose: 1.0}
+          schedule: cosine, expected_grid: true, quality_dots: true, aux_pose: 2.0}
 read:
   plates: [en06]
   lines: [0]

@@ -13,4 +13,4 @@ expected_grid: true # the location's expected dot grid beside the image, for the
 grid_branch: registration # the grid's shift against the image (normalised cross-correlation): x R^2 -0.12 -> 0.90
 quality_dots: true # the quality head also sees the full image measured at the registered dot positions (learn.dots)
 precise_bn: true # the kept weights' batch-norm statistics over one pass of the training images (docs/results.md)
-aux_pose: 1.0 # privileged, training only: a head on each frame's true contact offset, accepted frames too (docs/learning.md)
+aux_pose: 2.0 # privileged, training only: a head on each frame's true contact offset, accepted frames too (docs/learning.md)

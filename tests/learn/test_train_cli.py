@@ -33,7 +33,7 @@ def test_profiles_and_validation():
     assert train_config().train.grid_branch == "registration"
     assert train_config().train.precise_bn and not paper.precise_bn  # the paper's running batch-norm statistics
     assert train_config().train.quality_dots and not paper.quality_dots  # the paper's quality head: the image only
-    assert train_config().train.aux_pose == 1.0 and paper.aux_pose == 0  # the paper's supervision: q* and Δu* only
+    assert train_config().train.aux_pose == 2.0 and paper.aux_pose == 0  # the paper's supervision: q* and Δu* only
     with pytest.raises(ValueError, match="train.grid_branch='flow': allowed registration, stem"):
         train_config("train.grid_branch=flow")
 

@@ -60,6 +60,7 @@ import math
 import cv2
 import numpy as np
 
+from common.blobs import blobs
 from learn.grid import dot_positions
 from plates.layout import Plate
 from plates.window import DEFAULT_REGION_MM
@@ -102,12 +103,12 @@ def measure(bright: np.ndarray, u: np.ndarray, v: np.ndarray, ru: float, rv: flo
     nominal = math.pi * ru * rv
     bright = bright.astype(np.uint8)
     owner = _discs((h, w), u, v, ru, rv)
-    n_blob, blobs, stats, cents = cv2.connectedComponentsWithStats(bright, connectivity=8)
+    n_blob, labels, stats, cents = blobs(bright)
     barea = stats[:, cv2.CC_STAT_AREA].astype(np.float64)
     kept = barea >= NOISE * nominal
     kept[0] = False
-    both = (blobs > 0) & (owner > 0)
-    overlap = np.bincount(blobs[both].astype(np.int64) * (n + 1) + owner[both], minlength=n_blob * (n + 1))
+    both = (labels > 0) & (owner > 0)
+    overlap = np.bincount(labels[both].astype(np.int64) * (n + 1) + owner[both], minlength=n_blob * (n + 1))
     b_of, d_of = np.divmod(np.flatnonzero(overlap >= MATCH * nominal), n + 1)
     keep = kept[b_of]
     b_of, d_of = b_of[keep], d_of[keep] - 1

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from common.blobs import blobs
 from reconstruct.fusion import FusedMap
 
 
@@ -66,14 +67,6 @@ def _split(pts: np.ndarray, n: int) -> np.ndarray:
     return centres
 
 
-def _components(binary: np.ndarray) -> tuple:
-    """8-connected components with stats: 16-bit labels (2–3× faster on a line's map), 32-bit if they overflow."""
-    try:
-        return cv2.connectedComponentsWithStats(binary, connectivity=8, ltype=cv2.CV_16U)
-    except cv2.error:  # OpenCV refuses a 65,536th label instead of wrapping
-        return cv2.connectedComponentsWithStats(binary, connectivity=8, ltype=cv2.CV_32S)
-
-
 def refine(fm: FusedMap, dot_radius_mm: float, cfg: RefineConfig | None = None) -> Refined:
     """Refine a fused map into nominal dots."""
     cfg = cfg or RefineConfig()
@@ -86,7 +79,7 @@ def refine(fm: FusedMap, dot_radius_mm: float, cfg: RefineConfig | None = None) 
     centres_px, removed, split = [], 0, 0
     if len(rows):
         y0, x0 = int(rows[0]), int(cols[0])
-        n, labels, stats, cents = _components(binary[y0 : int(rows[-1]) + 1, x0 : int(cols[-1]) + 1])
+        n, labels, stats, cents = blobs(binary[y0 : int(rows[-1]) + 1, x0 : int(cols[-1]) + 1])
         cents = cents + np.array([x0, y0])
     else:
         n = 0

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from common.blobs import blobs
 from plates.layout import Plate
 from twin.kinematics import invert
 
@@ -171,7 +172,7 @@ class Inspector:
 
         # blobs
         binary = (image > cfg.threshold).astype(np.uint8)
-        _n_lab, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
+        _n_lab, labels, stats, cents = blobs(binary)
         keep = stats[:, cv2.CC_STAT_AREA] >= cfg.noise_area_frac * nominal
         keep[0] = False
         # dot ownership map: pixel → 1 + index of the dot whose base disc covers it

@@ -166,36 +166,45 @@ def table2_markdown(table: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+FIGURE_WIDTH_PX = 1800  # a plate's figure is at most this wide (its maps scaled down to fit)
+
+
 def line_figure(results: list[LineResult], path: Path, title: str) -> None:
-    """M and M_r of a plate's lines with the cell grid; wrong cells in red."""
+    """M and M_r of a plate's lines with the cell grid; wrong cells in red.
+
+    The maps are scaled to the figure's width first (area averaging, on the grey maps), and the cell
+    boxes and captions drawn at that size, so the lines and the text are the figure's own pixels.
+    """
+    width = max(lr.M_r.shape[1] for lr in results)
+    scale = min(1.0, FIGURE_WIDTH_PX / width)
+
+    def scaled(img: np.ndarray) -> np.ndarray:
+        if scale == 1.0:
+            return img
+        size = (max(1, round(img.shape[1] * scale)), max(1, round(img.shape[0] * scale)))
+        return cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+
     rows = []
     for lr in results:
         fm, g = lr.fused, lr.geometry
-        M = (np.clip(lr.fused.M, 0, 1) * 255).astype(np.uint8)
-        Mr = lr.M_r
+        n = max(len(lr.truth), len(lr.read))
+        wrong = [k >= len(lr.read) or k >= len(lr.truth) or lr.read[k] != lr.truth[k] for k in range(n)]
+        boxes = [np.round(fm.to_pixels(np.array([[bx0, by0], [bx1, by1]])) * scale).astype(int)
+                 for bx0, by0, bx1, by1 in cell_boxes(lr.first_dot1, n, g)]
         panels = []
-        for img in (M, Mr):
-            rgb = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
-            n = max(len(lr.truth), len(lr.read))
-            for k, (bx0, by0, bx1, by1) in enumerate(cell_boxes(lr.first_dot1, n, g)):
-                (c0, r0), (c1, r1) = fm.to_pixels(np.array([[bx0, by0], [bx1, by1]])).astype(int)
-                wrong = k >= len(lr.read) or k >= len(lr.truth) or lr.read[k] != lr.truth[k]
-                cv2.rectangle(rgb, (c0, r0), (c1, r1), (40, 40, 230) if wrong else (60, 180, 60), 2)
+        for img in ((np.clip(lr.fused.M, 0, 1) * 255).astype(np.uint8), lr.M_r):
+            rgb = cv2.cvtColor(scaled(img), cv2.COLOR_GRAY2BGR)
+            for k, ((c0, r0), (c1, r1)) in enumerate(boxes):
+                cv2.rectangle(rgb, (c0, r0), (c1, r1), (40, 40, 230) if wrong[k] else (60, 180, 60), 1)
             panels.append(rgb)
-        strip = np.vstack(panels)
-        bar = np.full((28, strip.shape[1], 3), 32, np.uint8)
-        wrong = sum(1 for k in range(max(len(lr.read), len(lr.truth)))
-                    if k >= len(lr.read) or k >= len(lr.truth) or lr.read[k] != lr.truth[k])
-        cv2.putText(bar, f"line {lr.line + 1}: {len(lr.truth)} cells, {wrong} wrong (red); top M, bottom M_r",
-                    (6, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
-        rows.append(np.vstack([bar, strip]))
+        bar = np.full((22, panels[0].shape[1], 3), 32, np.uint8)
+        cv2.putText(bar, f"line {lr.line + 1}: {len(lr.truth)} cells, {sum(wrong)} wrong (red); top M, bottom M_r",
+                    (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        rows += [bar, *panels]
     width = max(r.shape[1] for r in rows)
-    rows = [np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0))) for r in rows]
-    head = np.full((34, width, 3), 0, np.uint8)
-    cv2.putText(head, title, (6, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.75, (255, 255, 255), 1, cv2.LINE_AA)
-    sheet = np.vstack([head, *rows])
-    scale = min(1.0, 1800 / sheet.shape[1])
-    cv2.imwrite(str(path), cv2.resize(sheet, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA))
+    head = np.full((30, width, 3), 0, np.uint8)
+    cv2.putText(head, title, (6, 21), cv2.FONT_HERSHEY_SIMPLEX, 0.65, (255, 255, 255), 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), np.vstack([head, *(np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0))) for r in rows)]))
 
 
 def bar_chart(table: dict, path: Path) -> None:

@@ -23,6 +23,7 @@ import sys
 import time
 import zipfile
 import zlib
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -169,8 +170,12 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
     return scores, counts
 
 
-def _merge_recordings(out: Path, strategies: list[str]) -> None:
-    """The workers' parts of each strategy's recording → ``read_<strategy>.rrd`` (``rerun rrd merge``, in parallel)."""
+def _merge_recordings(out: Path, strategies: list[str]) -> Callable[[], None]:
+    """Start merging the workers' parts of each strategy's recording into ``read_<strategy>.rrd``.
+
+    ``rerun rrd merge`` runs in a process per strategy, in parallel, while the caller goes on (Table II,
+    its chart); the returned function waits for them and puts each file in place (or raises).
+    """
     procs = {}
     for strategy in strategies:
         parts = sorted((out / PARTS).glob(f"read_{strategy}.w*.rrd"))
@@ -181,11 +186,19 @@ def _merge_recordings(out: Path, strategies: list[str]) -> None:
         procs[strategy] = (tmp, parts, subprocess.Popen(
             [sys.executable, "-m", "rerun_cli", "rrd", "merge", *map(str, parts), "-o", str(tmp)],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
-    for strategy, (tmp, parts, proc) in procs.items():
-        _, err = proc.communicate()
-        if proc.returncode != 0 or not tmp.is_file():
-            raise RuntimeError(f"rerun rrd merge of {[p.name for p in parts]} failed: {err[-1000:]}")
-        os.replace(tmp, out / f"read_{strategy}.rrd")
+
+    def wait() -> None:
+        failed = []
+        for strategy, (tmp, parts, proc) in procs.items():
+            _, err = proc.communicate()
+            if proc.returncode != 0 or not tmp.is_file():
+                failed.append(f"rerun rrd merge of {[p.name for p in parts]} failed: {err[-1000:]}")
+            else:
+                os.replace(tmp, out / f"read_{strategy}.rrd")
+        if failed:
+            raise RuntimeError("; ".join(failed))
+
+    return wait
 
 
 def read_fingerprint(cfg: ReadAppConfig) -> dict:
@@ -278,6 +291,29 @@ def learn_cell_errors(cfg: ReadAppConfig, out: Path) -> CellErrorModel:
     return model
 
 
+def _table2(cfg: ReadAppConfig, found: dict, presses: dict, model: CellErrorModel | None,
+            llm: LLMDecoder | None) -> dict:
+    """Table II's record from the lines' scores: each strategy's metrics and lines (the LLM's texts added)."""
+    table = {"strategies": {}, "plates": list(cfg.plates), "seed": cfg.seed, "presses": presses,
+             "cell_errors": model.to_json() if model is not None else None}
+    for strategy in cfg.strategies:
+        scores = [found[strategy, pid, j] for pid in cfg.plates for j in cfg.lines]
+        if llm is not None:
+            for sc in scores:
+                d = llm.decode_line(sc.read, sc.table)
+                sc.texts["llm"], sc.uncertain["llm"] = d.text, d.uncertain
+        m = strategy_metrics(scores, cfg.decode.method, cfg.read.t_max)
+        table["strategies"][strategy] = m
+        table.setdefault("lines", {})[strategy] = [
+            {"plate": sc.plate_id, "line": sc.line, "truth": sc.truth_text, **sc.texts,
+             "cells_wrong": sum(1 for k in range(max(len(sc.read), len(sc.truth)))
+                                if k >= len(sc.read) or k >= len(sc.truth) or sc.read[k] != sc.truth[k]),
+             "uncertain": sorted(k for k, v in sc.uncertain.items() if v)} for sc in scores]
+        log.info("%s: %s", strategy, {k: m[k] for k in ("attempts_per_location", "tactile_quality", "reconstruction",
+                                                         "line_accuracy", "cell_exact")})
+    return table
+
+
 def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
     """Every strategy over every plate and line; writes table2.json/md, figures, retained sets, rrd.
 
@@ -314,32 +350,19 @@ def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
     t1 = time.perf_counter()
     found, presses = _read_all(cfg, out, model.to_json() if model is not None else None)
     seconds = round(time.perf_counter() - t1, 2)
-    table = {"strategies": {}, "plates": list(cfg.plates), "seed": cfg.seed, "presses": presses,
-             "cell_errors": model.to_json() if model is not None else None}
-    for strategy in cfg.strategies:
-        scores = [found[strategy, pid, j] for pid in cfg.plates for j in cfg.lines]
-        if llm is not None:
-            for sc in scores:
-                d = llm.decode_line(sc.read, sc.table)
-                sc.texts["llm"], sc.uncertain["llm"] = d.text, d.uncertain
-        m = strategy_metrics(scores, cfg.decode.method, cfg.read.t_max)
-        table["strategies"][strategy] = m
-        table.setdefault("lines", {})[strategy] = [
-            {"plate": sc.plate_id, "line": sc.line, "truth": sc.truth_text, **sc.texts,
-             "cells_wrong": sum(1 for k in range(max(len(sc.read), len(sc.truth)))
-                                if k >= len(sc.read) or k >= len(sc.truth) or sc.read[k] != sc.truth[k]),
-             "uncertain": sorted(k for k, v in sc.uncertain.items() if v)} for sc in scores]
-        log.info("%s: %s", strategy, {k: m[k] for k in ("attempts_per_location", "tactile_quality", "reconstruction",
-                                                         "line_accuracy", "cell_exact")})
-    if cfg.record:
-        _merge_recordings(out, list(cfg.strategies))
+    merged = _merge_recordings(out, list(cfg.strategies)) if cfg.record else None
+    try:  # Table II and its chart while the recordings merge
+        table = _table2(cfg, found, presses, model, llm)
+        if cfg.figures:
+            bar_chart(table, out / "table2.png")
+    finally:
+        if merged is not None:
+            merged()
     shutil.rmtree(out / PARTS, ignore_errors=True)
     table["seconds"] = {"reading": seconds, "lexicons": round(t_fit - t0, 2), "validation": round(t1 - t_fit, 2),
                         "total": round(time.perf_counter() - t0, 2), "jobs": max(1, min(cfg.jobs, len(cfg.plates)))}
     (out / "table2.json").write_text(json.dumps(table, indent=1, ensure_ascii=False))
     (out / "table2.md").write_text(table2_markdown(table))
-    if cfg.figures:
-        bar_chart(table, out / "table2.png")
     return table
 
 

@@ -172,7 +172,7 @@ def test_llm_decoder_talks_to_an_openai_compatible_endpoint():
 
 
 def test_refine_counts_components_beyond_16_bit_labels():
-    """More than 65,535 specks: the 16-bit label fast path must fall back, not wrap or fail."""
+    """More than 65,535 specks: labels must not wrap or fail."""
     from reconstruct.fusion import FusedMap
     from reconstruct.refine import RefineConfig, refine
 

@@ -103,14 +103,15 @@ class ContactSolution:
 
     Attributes:
         pressure_mpa: contact pressure, finite-strain term included (MPa); > 0 only in contact.
-        displacement_mm: the gel surface's displacement w (mm), ≥ the interference everywhere.
+        displacement_mm: the gel surface's displacement w (mm), ≥ the interference everywhere (None where
+            it was not asked for: :meth:`GelLayer.solve`).
         force_n: Σ pressure × cell area (N).
         iterations: conjugate-gradient iterations used.
         residual_mm: largest |w − g| over the contact (how well the gel follows the indenter).
     """
 
     pressure_mpa: np.ndarray
-    displacement_mm: np.ndarray
+    displacement_mm: np.ndarray | None
     force_n: float
     iterations: int
     residual_mm: float
@@ -187,12 +188,21 @@ class GelLayer:
         return out[:bh, :bw]
 
     # -- contact ------------------------------------------------------------------------------------
-    def solve(self, g: np.ndarray) -> ContactSolution:
+    def solve(self, g: np.ndarray, displacement: bool = True) -> ContactSolution:
         """The contact of an interference map ``g`` (mm, ``(ny, nx)``; ≤ 0 where the indenter does not reach).
+
+        ``displacement=False`` leaves the surface's displacement out (``displacement_mm`` None,
+        ``residual_mm`` NaN): the pressure and the force are the same, without the layer's last
+        convolution (what the arm's compliance asks for).
 
         Raises:
             ValueError: for a map of another shape or with non-finite values.
         """
+        p, it = self.pressure(g)
+        return self.finish(g, p, it, displacement)
+
+    def pressure(self, g: np.ndarray) -> tuple[np.ndarray, int]:
+        """The linear (small-strain) contact pressure of ``g`` (MPa) and the iterations it took (:meth:`solve`)."""
         g = np.asarray(g, np.float64)
         if g.shape != (self.ny, self.nx):
             raise ValueError(f"gel: interference of shape {g.shape}, the layer's grid is {(self.ny, self.nx)}")
@@ -201,7 +211,7 @@ class GelLayer:
         mask = g > 0
         p = np.zeros_like(g)
         if not mask.any():
-            return ContactSolution(p, np.zeros_like(g), 0.0, 0, 0.0)
+            return p, 0
         cells = np.flatnonzero(mask)
         if len(cells) <= self.dense_max:  # few cells may touch (Braille caps): iterate on them alone
             rows, cols = np.divmod(cells, self.nx)
@@ -211,7 +221,7 @@ class GelLayer:
             pc = np.empty_like(gc)
             it = _kernels.contact_cg(A, gc, gc * (self.E / self.t), self.tol, self.max_iter, pc)
             p.ravel()[cells] = pc
-            return self._finish(g, p, it)
+            return p, it
         rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
         r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
         # quantise the box (few distinct FFT shapes: their spectra are cached), keep it inside the grid
@@ -220,14 +230,22 @@ class GelLayer:
         box = (slice(r0, r0 + bh), slice(c0, c0 + bw))
         pb, it = self._cg(g[box], mask[box], self._box_spectrum(bh, bw))
         p[box] = pb
-        return self._finish(g, p, it)
+        return p, it
 
-    def _finish(self, g: np.ndarray, p: np.ndarray, it: int) -> ContactSolution:
-        """The surface's displacement everywhere, the finite-strain pressure and the force of a solved ``p``."""
-        w = self.convolve(p).astype(np.float64)
+    def finish(self, g: np.ndarray, p: np.ndarray, it: int, displacement: bool = True) -> ContactSolution:
+        """The solution of a linear pressure ``p`` of :meth:`pressure` (left as it is): finite strain, force, w.
+
+        The surface's displacement everywhere (``displacement``: else None) is the layer's response to
+        ``p``; the pressure then gains the second-order (finite-strain) term where the gel is in contact.
+        """
+        g = np.asarray(g, np.float64)
         inside = p > 0
-        resid = float(np.abs(w[inside] - g[inside]).max()) if inside.any() else 0.0
-        if self.zeta > 0:  # second-order (finite-strain) pressure where the gel is in contact
+        w, resid = None, float("nan")
+        if displacement:
+            w = self.convolve(p).astype(np.float64) if p.any() else np.zeros_like(g)  # nothing pressed: w = 0
+            resid = float(np.abs(w[inside] - g[inside]).max()) if inside.any() else 0.0
+        p = p.copy()
+        if self.zeta > 0:
             p[inside] += self.zeta * self.E * (g[inside] / self.t) ** 2
         force = float(p.sum() * self.hx * self.hy)
         return ContactSolution(p, w, force, it, resid)

@@ -79,9 +79,30 @@ def pose_to_matrix(u: np.ndarray) -> np.ndarray:
     return T
 
 
+def rotation_of(R: np.ndarray) -> Rotation:
+    """``Rotation.from_matrix(R)`` for a 3 × 3 matrix, without scipy's checks where R is a rotation already.
+
+    scipy tests every matrix (determinant > 0, ``R·Rᵀ`` within 1e-12 of I, else it orthogonalises it)
+    at ≈ 80 µs a call; the products of rotations that the twin composes are orthonormal to ≈ 1e-15.
+    Where ``R·Rᵀ`` is within 1e-13 of I everywhere (ten times inside scipy's test, so that the rounding
+    of the two sums cannot disagree) and the determinant is positive, scipy would use R as it is: the
+    same quaternion, bit for bit, from ``assume_valid``.
+    Any other matrix takes scipy's full path (its orthogonalisation, or its error).
+    """
+    R = np.asarray(R, dtype=float)
+    if R.shape == (3, 3):
+        (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+        det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+        off = max(abs(a * a + b * b + c * c - 1), abs(d * d + e * e + f * f - 1), abs(g * g + h * h + i * i - 1),
+                  abs(a * d + b * e + c * f), abs(a * g + b * h + c * i), abs(d * g + e * h + f * i))  # R·Rᵀ − I
+        if det > 0 and off <= 1e-13:  # NaN fails both
+            return Rotation.from_matrix(R, assume_valid=True)
+    return Rotation.from_matrix(R)
+
+
 def matrix_to_pose(T: np.ndarray) -> np.ndarray:
     """4 × 4 → ``u = [x, y, z (mm), roll, pitch, yaw (deg)]``; roll is wrapped into (−180, 180]."""
-    rpy = Rotation.from_matrix(np.asarray(T)[:3, :3]).as_euler("xyz", degrees=True)
+    rpy = rotation_of(np.asarray(T)[:3, :3]).as_euler("xyz", degrees=True)
     return np.concatenate([np.asarray(T)[:3, 3], rpy])
 
 

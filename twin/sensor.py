@@ -65,7 +65,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from importlib import resources
 
 import cv2
@@ -337,9 +337,9 @@ class TactileSensor:
         self._snum = np.zeros(h4, np.int64)
         # the contact grid: the coarse grid halved along each axis (twin.sensor._halve)
         self._contact_shape = (-(-h4 // c), -(-w4 // c))
-        # (interference, solution) of the last contact solved: a frame rendered at the pose whose force was just
-        # asked for (the arm's compliance ends on the pose it renders) reuses it instead of solving it again
-        self._last_contact: tuple[np.ndarray, ContactSolution] | None = None
+        # (interference, linear pressure, iterations) of the last contact solved: a frame rendered at the pose
+        # whose force was just asked for (the arm's compliance ends on the pose it renders) reuses it
+        self._last_contact: tuple[np.ndarray, np.ndarray, int] | None = None
         self.contact_cell_mm = (self.pixel_y_mm * self.CONTACT_FACTOR, self.pixel_x_mm * self.CONTACT_FACTOR)
         self.gel = GelLayer(cfg.gel_modulus_mpa, cfg.gel_poisson, cfg.gel_thickness_mm, cfg.gel_stiffening,
                             self._contact_shape, self.contact_cell_mm, cfg.contact_tol, cfg.contact_max_iter)
@@ -362,28 +362,30 @@ class TactileSensor:
     SPREAD_FACTOR = 4  # the sag reaches the optics on a grid this many times coarser than the image
     CONTACT_FACTOR = 8  # the contact is solved on a grid this many times coarser (0.28 × 0.30 mm cells)
 
-    def contact(self, coarse: np.ndarray) -> tuple[np.ndarray, ContactSolution]:
+    def contact(self, coarse: np.ndarray, displacement: bool = True) -> tuple[np.ndarray | None, ContactSolution]:
         """The gel's contact from δ's block means on the 4× grid: ``(sag on that grid, the solution)``.
 
         ``sag = max(w − ε, 0)`` with w the gel surface's displacement (the layer's response to the
         contact pressure, interpolated linearly from the contact grid) and ε = ``sag_floor_mm``.
         The contact grid halves the 4× grid along each axis symmetrically (mirroring the frame
         mirrors the solution): an even count in pairs, an odd one at every other node with
-        (¼, ½, ¼) weights. An interference equal to the last one solved takes that solution (copied):
+        (¼, ½, ¼) weights. An interference equal to the last one solved takes that solve's pressure:
         the compliant arm asks for the force at the pose it then renders (:meth:`twin.world.TwinWorld.comply`),
-        and the solve is deterministic, so the frame is the same bit for bit.
+        and the solve is deterministic, so the frame is the same bit for bit. ``displacement=False``
+        (the force alone): no w and no sag (None), which the frame at that pose computes when it needs them.
         """
         ch, cw = self._contact_shape
         g = np.empty((ch, cw))  # δ averaged over each contact cell (mm): _halve along 0, then 1
         _kernels.resample(coarse.astype(np.float64), *self._halve_taps, np.empty((ch, coarse.shape[1])), g)
         last = self._last_contact
         if self.reuse_contact and last is not None and np.array_equal(last[0], g):  # the last solve's interference
-            sol = replace(last[1], pressure_mpa=last[1].pressure_mpa.copy(),
-                          displacement_mm=last[1].displacement_mm.copy())
+            p, it = last[1], last[2]
         else:
-            sol = self.gel.solve(g)
-            self._last_contact = (g, replace(sol, pressure_mpa=sol.pressure_mpa.copy(),
-                                             displacement_mm=sol.displacement_mm.copy()))
+            p, it = self.gel.pressure(g)
+            self._last_contact = (g, p, it)  # finish() copies p: the kept one is never handed out
+        sol = self.gel.finish(g, p, it, displacement)
+        if not displacement:
+            return None, sol
         up = np.empty(coarse.shape)  # _double along 0, then 1
         _kernels.resample(sol.displacement_mm, *self._double_taps, np.empty((coarse.shape[0], cw)), up)
         up = up.astype(np.float32)
@@ -518,7 +520,7 @@ class TactileSensor:
         except BaseException:
             self._delta[:] = 0.0
             raise
-        _sag, sol = self.contact(self._coarse)
+        _sag, sol = self.contact(self._coarse, displacement=False)
         p = sol.pressure_mpa
         total = float(p.sum())
         if total <= 0:

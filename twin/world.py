@@ -57,6 +57,7 @@ from twin.kinematics import (
     jacobian,
     matrix_to_pose,
     pose_to_matrix,
+    rotation_of,
     within_limits,
 )
 from twin.perturbation import PerturbationConfig, sample_repeatability
@@ -142,7 +143,7 @@ class PressResult:
 
 def _to_pb(T: np.ndarray) -> tuple[list[float], list[float]]:
     """4 × 4 (mm) → PyBullet position (m) and quaternion (x, y, z, w)."""
-    return (T[:3, 3] / 1000.0).tolist(), Rotation.from_matrix(T[:3, :3]).as_quat().tolist()
+    return (T[:3, 3] / 1000.0).tolist(), rotation_of(T[:3, :3]).as_quat().tolist()
 
 
 def _from_pb(pos, orn) -> np.ndarray:
@@ -334,7 +335,7 @@ class TwinWorld:
             residual = float(np.linalg.norm(err[:3, 3] - T_BS[:3, 3]))
             if residual < self.cfg.ik_tolerance_mm / 10:
                 break
-        ang = math.degrees(Rotation.from_matrix(err[:3, :3].T @ T_BS[:3, :3]).magnitude())
+        ang = math.degrees(rotation_of(err[:3, :3].T @ T_BS[:3, :3]).magnitude())
         if residual > self.cfg.ik_tolerance_mm or ang > 0.05:
             raise IKError(
                 f"pose {np.round(matrix_to_pose(T_BS), 3).tolist()} (mm, deg) not reached: IK residual "

@@ -75,8 +75,8 @@ def test_the_few_cell_solve_is_the_fft_solve(en01, location):
     g = np.maximum(*balls)  # two dot-like caps side by side: their sags interact
     sensor = TactileSensor()
     captured = []
-    solve = sensor.gel.solve
-    sensor.gel.solve = lambda x: captured.append(x.copy()) or solve(x)
+    pressure = sensor.gel.pressure
+    sensor.gel.pressure = lambda x: captured.append(x.copy()) or pressure(x)
     _, hm = en01
     _, _, ideal = location
     sensor.render(hm, pose(ideal, ddepth=0.05, roll=0.8), np.random.default_rng(0))
@@ -302,13 +302,16 @@ def test_a_frame_at_the_pose_just_solved_reuses_the_solution_bit_for_bit(en01, l
     T = pose(ideal, ddepth=0.04, roll=0.3)
     fresh = TactileSensor().render(hm, T, np.random.default_rng(3))
     sensor = TactileSensor()
-    calls = []
-    solve = sensor.gel.solve
-    sensor.gel.solve = lambda g: calls.append(1) or solve(g)
+    calls, convolutions = [], []
+    pressure, convolve = sensor.gel.pressure, sensor.gel.convolve
+    sensor.gel.pressure = lambda g: calls.append(1) or pressure(g)
+    sensor.gel.convolve = lambda p, spectrum=None: convolutions.append(p.shape) or convolve(p, spectrum)
     force, _cop = sensor.contact_force(hm, T)  # what the compliant arm asks before it renders
     assert len(calls) == 1 and force == fresh.force_n
+    assert convolutions == []  # a few-cell contact's force: no convolution (the displacement is left out)
     frame = sensor.render(hm, T, np.random.default_rng(3))
     assert len(calls) == 1  # the render took the solution instead of solving again
+    assert convolutions == [(sensor.gel.ny, sensor.gel.nx)]  # and computed the displacement once, on the full grid
     np.testing.assert_array_equal(frame.image, fresh.image)
     np.testing.assert_array_equal(frame.pressure_mpa, fresh.pressure_mpa)
     np.testing.assert_array_equal(frame.depth_mm, fresh.depth_mm)
@@ -324,3 +327,19 @@ def test_a_frame_at_the_pose_just_solved_reuses_the_solution_bit_for_bit(en01, l
     sensor.reuse_contact = False  # the benchmark's side-by-side switch: every frame solves its own contact
     sensor.render(hm, pose(ideal, ddepth=0.06), np.random.default_rng(3))
     assert len(calls) == 4
+
+
+def test_a_solve_without_the_displacement_has_the_same_pressure_and_force():
+    """``displacement=False`` drops w (and its residual), nothing else; the contact is solved the same."""
+    h, n = 0.1, 48
+    layer = GelLayer(0.6, 0.352, 3.0, 5.0, (n, n), (h, h), tol=1e-6, max_iter=300)
+    yy, xx = (np.mgrid[0:n, 0:n] - (n - 1) / 2) * h
+    for dense_max in (0, GelLayer.DENSE_MAX):  # the FFT path and the few-cell path
+        layer.dense_max = dense_max
+        g = 0.15 - (xx ** 2 + yy ** 2) / (2 * 1.5)
+        full, bare = layer.solve(g), layer.solve(g, displacement=False)
+        assert full.force_n > 0 and bare.force_n == full.force_n and bare.iterations == full.iterations
+        np.testing.assert_array_equal(bare.pressure_mpa, full.pressure_mpa)
+        assert bare.displacement_mm is None and np.isnan(bare.residual_mm) and full.residual_mm < 2e-4
+    none = layer.solve(np.full((n, n), -0.1))  # no contact: w = 0, no force
+    assert none.force_n == 0.0 and not none.displacement_mm.any() and none.residual_mm == 0.0

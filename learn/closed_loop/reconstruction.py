@@ -110,19 +110,27 @@ def read_tiles(tiles: list[tuple[np.ndarray, np.ndarray]], plate: Plate, line_in
 
 
 def reconstruct_line(world: TwinWorld, plate: Plate, reading: LineReading, cfg: ReadAppConfig,
-                     decoder=None) -> LineResult:
+                     decoder=None, decoded: dict | None = None) -> LineResult:
     """Fuse, refine, organise cells and decode one line's retained set (poses in the nominal plate frame).
 
     Every line is back-translated; ``decoder`` (e.g. a :class:`reconstruct.decode.NoisyChannelDecoder`),
-    if given, decodes it too and its result is the line's ``decoded``.
+    if given, decodes it too and its result is the line's ``decoded``. The decoders are functions of the
+    cells read and the table, so ``decoded`` (a dict the caller keeps, for one decoder) remembers their
+    results: strategies that read a line's cells alike (most do) decode it once.
     """
     g = plate.geometry
     line = plate.lines[reading.line]
     tiles = [(r.image, estimated_T_PS(world, r.T_BS_measured)) for r in reading.retained]
     masks, fm, ref, dot1 = read_tiles(tiles, plate, reading.line, cfg, world.window)
-    decodings = {"backtranslate": decode_cells(masks, plate.table)}
-    if decoder is not None:
-        decodings[decoder.method] = decoder.decode(masks, plate.table)
+    key = (tuple(int(m) for m in masks), plate.table)
+    decodings = None if decoded is None else decoded.get(key)
+    if decodings is None:
+        decodings = {"backtranslate": decode_cells(masks, plate.table)}
+        if decoder is not None:
+            decodings[decoder.method] = decoder.decode(masks, plate.table)
+        if decoded is not None:
+            decoded[key] = decodings
+    decodings = dict(decodings)  # the line's own dict (its Decoded are frozen)
     primary = decodings[decoder.method] if decoder is not None else decodings["backtranslate"]
     return LineResult(plate.plate_id, plate.language, reading.line, [cell.mask for cell in line.cells], masks,
                       primary, fm, ref.M_r, dot1, reading, truth_text=line.text, geometry=g, decodings=decodings,

@@ -110,6 +110,7 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
 
         policy = Policy(checkpoint.load(cfg.policy), batch_size=cfg.read.batch_size)
     readers = {s: make_strategy(s, policy) for s in cfg.strategies}
+    decoded: dict = {}  # the decoders' results by (cells read, table): see reconstruct_line
     tc = cfg.twin
     recs = {}
     if cfg.record:
@@ -127,7 +128,7 @@ def read_plates(cfg: ReadAppConfig, plate_ids: list[str], out: Path, threads: in
 
     def done(job: LineJob) -> None:
         name, pid = job.strategy.name, job.plate.plate_id
-        lr = reconstruct_line(job.world, job.plate, job.reading, cfg, decoder)
+        lr = reconstruct_line(job.world, job.plate, job.reading, cfg, decoder, decoded)
         scores[name, pid, job.line] = lr.score()
         save_retained(out / "retained" / name / f"{pid}_l{job.line}.npz", job.reading)
         if name in recs:

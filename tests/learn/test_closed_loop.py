@@ -411,3 +411,33 @@ def test_a_retained_image_is_encoded_once_for_every_recording(monkeypatch):
     del image
     gc.collect()
     assert key not in recording._PNG and id(twin) in recording._PNG
+
+
+def test_lines_read_alike_are_decoded_once_with_the_same_result(en01):
+    """reconstruct_line's ``decoded`` memo: the decoders run once per (cells, table); results unchanged."""
+    from reconstruct.decode import decode_cells
+
+    class CountingDecoder:
+        method = "counting"
+
+        def __init__(self):
+            self.calls = 0
+
+        def decode(self, masks, table):
+            self.calls += 1
+            return decode_cells(masks, table)
+
+    plate, hm = en01
+    cfg = ReadAppConfig(strategies=["oracle"], plates=["en01"], lines=[1])
+    with TwinWorld(perturbation=PerturbationConfig(), rng=np.random.default_rng(0)) as w:
+        w.place_plate(plate, hm)
+        reading = read_line(w, plate, 1, make_strategy("oracle"), ReadConfig(), np.random.default_rng(1), (0,))
+        dec, memo = CountingDecoder(), {}
+        alone = reconstruct_line(w, plate, reading, cfg, dec)
+        first = reconstruct_line(w, plate, reading, cfg, dec, memo)
+        again = reconstruct_line(w, plate, reading, cfg, dec, memo)  # another strategy that read the same cells
+    assert dec.calls == 2 and len(memo) == 1  # alone, then once for the two that share the memo
+    for lr in (first, again):
+        assert lr.read == alone.read and lr.decoded == alone.decoded and lr.decodings == alone.decodings
+    assert again.decodings is not first.decodings  # each line keeps its own dict
+    assert set(alone.decodings) == {"backtranslate", "counting"} and alone.decoded == alone.decodings["counting"]

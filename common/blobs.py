@@ -4,7 +4,7 @@ OpenCV's ``connectedComponentsWithStats`` uses Bolelli's Spaghetti labelling for
 default; Grana's block-based decision tree (``CCL_GRANA``, BBDT) labels the same components in the
 same order, with the same stats and centroids, and collects the stats ≈ 3× faster on a 700 × 400
 tactile image (0.7 against 2.2 ms on one core) and ≈ 1.4× faster on a line's fused map than 16-bit
-labels did. ``tests/test_blobs.py`` checks the equality on the installed OpenCV.
+labels did. ``tests/common/test_blobs.py`` checks the equality on the installed OpenCV.
 """
 
 from __future__ import annotations

@@ -83,7 +83,8 @@ def rotation_of(R: np.ndarray) -> Rotation:
     """``Rotation.from_matrix(R)`` for a 3 × 3 matrix, without scipy's checks where R is a rotation already.
 
     scipy tests every matrix (determinant > 0, ``R·Rᵀ`` within 1e-12 of I, else it orthogonalises it)
-    at ≈ 80 µs a call; the products of rotations that the twin composes are orthonormal to ≈ 1e-15.
+    at ≈ 100–190 µs a call (≈ 35–45 µs without them); the products of rotations that the twin
+    composes are orthonormal to ≈ 1e-15.
     Where ``R·Rᵀ`` is within 1e-13 of I everywhere (ten times inside scipy's test, so that the rounding
     of the two sums cannot disagree) and the determinant is positive, scipy would use R as it is: the
     same quaternion, bit for bit, from ``assume_valid``.

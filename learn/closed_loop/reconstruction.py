@@ -122,7 +122,7 @@ def reconstruct_line(world: TwinWorld, plate: Plate, reading: LineReading, cfg: 
     line = plate.lines[reading.line]
     tiles = [(r.image, estimated_T_PS(world, r.T_BS_measured)) for r in reading.retained]
     masks, fm, ref, dot1 = read_tiles(tiles, plate, reading.line, cfg, world.window)
-    key = (tuple(int(m) for m in masks), plate.table)
+    key = None if decoded is None else (tuple(int(m) for m in masks), plate.table)
     decodings = None if decoded is None else decoded.get(key)
     if decodings is None:
         decodings = {"backtranslate": decode_cells(masks, plate.table)}

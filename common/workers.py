@@ -1,54 +1,170 @@
-"""Worker processes that do not outlive the process that started them.
+"""Worker processes, forked from a server that has imported the heavy libraries; they die with their parent.
 
-The collection's shards and the reading's plates are shared out over joblib (loky) worker
-processes. Ctrl-C reaches the whole process group and stops them all; a signal to the parent alone
-(a scheduler's SIGTERM, an out-of-memory kill, ``kill <pid>``) does not: each worker would finish
-its task as an orphan — holding a shard's lock, writing into a folder that a re-run is about to
-clear or check. Every file they write is written atomically (:mod:`common.io`), so a worker that
-exits at any moment loses only the piece in flight (a group, a line), which the re-run redoes.
+The collection's shards, the reading's plates and the decoding's chunks are shared out over worker
+processes (:func:`in_workers`). They come from multiprocessing's *fork server*: a process started
+once, as early as the app knows it will need workers (:func:`prestart`), that imports torch,
+torchvision, OpenCV, PyBullet, trimesh, numba and scipy (:data:`PRELOAD`, ≈ 4 s) while this process
+goes on with its own start-up, and then forks each worker from that state — a worker begins work
+in milliseconds instead of importing for ≈ 5 s on every core. The server itself is single-threaded
+and has run nothing but imports (no OpenMP region, no recording stream: rerun is imported by the
+workers themselves), which is what makes forking it safe; its environment pins the BLAS and OpenMP
+pools of the workers to one thread (each task sets torch's and OpenCV's threads itself), so a
+worker's numbers do not depend on how many cores the machine has.
+
+Ctrl-C reaches the whole process group and stops them all; a signal to the parent alone (a
+scheduler's SIGTERM, an out-of-memory kill, ``kill <pid>``) does not: each worker would finish its
+task as an orphan — holding a shard's lock, writing into a folder that a re-run is about to clear or
+check. So each worker watches the process that asked for it (:func:`exit_with_parent`) and exits
+with it. Every file they write is written atomically
+(:mod:`common.io`), so a worker that exits at any moment loses only the piece in flight (a group, a
+line), which the re-run redoes.
+
+As with any multiprocessing start method other than fork, a script that calls :func:`in_workers` must
+guard its top level with ``if __name__ == "__main__":`` (the console scripts and ``python -m`` do).
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
+import select
 import threading
 import time
 from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+
+# What the fork server imports before it forks a worker: the third-party libraries whose imports
+# dominate a worker's start (torch 2.1 s, torchvision 1.6 s of which torch._dynamo 1.5 s, trimesh
+# 0.5 s, ...). Not rerun (its import starts threads) and nothing that loads pyarrow (jemalloc's
+# background thread): a process is forked safely only while it has no threads that hold locks.
+PRELOAD = ("numpy", "scipy.fft", "scipy.ndimage", "scipy.spatial.transform", "cv2", "pybullet", "trimesh",
+           "numba", "torch", "torchvision")
+# The thread pools a worker's environment pins to one thread (BLAS, OpenMP, numba's).
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
+               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 _watched_parent: int | None = None
+_context = None
+_context_lock = threading.Lock()
 
 
-def exit_with_parent(poll_s: float = 0.5) -> None:
-    """Make this process exit (status 3) within ``poll_s`` of its parent's death; idempotent.
+def prestart(n_jobs: int) -> None:
+    """Start the fork server now if ``n_jobs`` > 1, so that it imports while this process goes on.
 
-    A daemon thread compares ``os.getppid()`` with the parent seen at the first call: an orphan is
-    re-parented (to init or a subreaper), and then exits with ``os._exit`` — no clean-up runs, so
-    nothing half-done is flushed under a final name (a recording stays ``*.partial.rrd``).
+    Idempotent; :func:`in_workers` starts it too. Call it as early as an app knows its ``jobs``.
+    """
+    if n_jobs > 1:
+        _fork_server()
+
+
+def _fork_server():
+    """The forkserver context, its server started (once per process) with :data:`PRELOAD`."""
+    global _context
+    with _context_lock:
+        if _context is None:
+            from multiprocessing import forkserver
+
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(list(PRELOAD))
+            saved = {k: os.environ.get(k) for k in THREAD_VARS}
+            os.environ.update(dict.fromkeys(THREAD_VARS, "1"))  # the server's environment, and so its workers'
+            try:
+                forkserver.ensure_running()
+            finally:
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
+            _context = ctx
+        return _context
+
+
+def exit_with_parent(poll_s: float = 0.5, parent: int | None = None) -> None:
+    """Make this process exit (status 3) when its parent dies; idempotent.
+
+    ``parent``: the pid to watch (a worker's is the process that called :func:`in_workers`, not the
+    fork server that forked it); ``None`` watches ``os.getppid()``. A daemon thread waits on a pidfd of
+    the parent where Linux has one, else compares ``os.getppid()`` with the parent every ``poll_s`` (an
+    orphan is re-parented, to init or a subreaper) or, for a given pid, checks that it still exists.
+    Then it exits with ``os._exit``: no clean-up runs, so nothing half-done is flushed under a final
+    name (a recording stays ``*.partial.rrd``).
     """
     global _watched_parent
     if _watched_parent is not None:
         return
-    _watched_parent = parent = os.getppid()
+    by_ppid = parent is None
+    _watched_parent = parent = os.getppid() if by_ppid else int(parent)
+    try:
+        pidfd = os.pidfd_open(parent)
+    except (AttributeError, OSError):  # not Linux ≥ 5.3, or the parent is already gone
+        pidfd = None
 
     def watch() -> None:
+        if pidfd is not None:
+            select.select([pidfd], [], [])  # readable once the process has exited
+            os._exit(3)
         while True:
             time.sleep(poll_s)
-            if os.getppid() != parent:
+            if by_ppid and os.getppid() != parent:
                 os._exit(3)
+            if not by_ppid:
+                try:
+                    os.kill(parent, 0)
+                except ProcessLookupError:
+                    os._exit(3)
+                except PermissionError:
+                    pass
 
+    if pidfd is None and not by_ppid:
+        try:
+            os.kill(parent, 0)
+        except ProcessLookupError:
+            os._exit(3)
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
-def _guarded(fn: Callable, args: tuple):
-    exit_with_parent()
+def _guarded(fn: Callable, args: tuple, caller: int, cwd: str, env: dict[str, str]):
+    """``fn(*args)`` in the caller's working directory and environment (the server's are those of its start)."""
+    exit_with_parent(parent=caller)
+    os.chdir(cwd)
+    for key in set(os.environ) - set(env) - set(THREAD_VARS):
+        del os.environ[key]
+    os.environ.update(env)
     return fn(*args)
 
 
+def _stop(executor: ProcessPoolExecutor) -> None:
+    """Terminate the executor's workers (tasks still running included) and shut it down."""
+    terminate = getattr(executor, "terminate_workers", None)  # Python ≥ 3.14
+    if terminate is not None:
+        terminate()
+    else:
+        for proc in list((getattr(executor, "_processes", None) or {}).values()):
+            proc.terminate()
+    executor.shutdown(wait=True, cancel_futures=True)
+
+
 def in_workers(n_jobs: int, fn: Callable, calls: Iterable[tuple]) -> list:
-    """``[fn(*args) for args in calls]`` on ``n_jobs`` joblib (loky) worker processes, in order.
+    """``[fn(*args) for args in calls]`` on ``n_jobs`` worker processes (see the module docstring), in order.
 
-    Each worker exits with its parent (:func:`exit_with_parent`); ``fn``'s exceptions are raised here.
+    ``fn`` and the arguments must pickle (a module-level function); it runs in this process's working
+    directory and environment (but for :data:`THREAD_VARS`). The first of ``fn``'s exceptions to
+    happen is raised here as soon as it happens, and the other workers are stopped (so is a worker's
+    death: ``concurrent.futures.process.BrokenProcessPool``; and an interrupt of this process).
     """
-    from joblib import Parallel, delayed
-
-    return Parallel(n_jobs=n_jobs, backend="loky")(delayed(_guarded)(fn, tuple(args)) for args in calls)
+    calls = [tuple(args) for args in calls]
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARS}
+    executor = ProcessPoolExecutor(max_workers=max(1, min(n_jobs, len(calls))), mp_context=_fork_server())
+    try:
+        futures = [executor.submit(_guarded, fn, args, os.getpid(), os.getcwd(), env) for args in calls]
+        wait(futures, return_when=FIRST_EXCEPTION)
+        for f in futures:
+            if f.done() and f.exception() is not None:
+                raise f.exception()
+        out = [f.result() for f in futures]
+    except BaseException:
+        _stop(executor)
+        raise
+    executor.shutdown(wait=True)
+    return out

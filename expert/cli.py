@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from common.app import hydra_main, resolve_path
+from common.workers import prestart
 from expert.config import CollectAppConfig
 from expert.factory import (
     PAPER,
@@ -46,6 +47,8 @@ def run(cfg: CollectAppConfig, out: Path | None = None) -> int:
             print(f"valid: {target}")
         return 1 if problems else 0
     root = out if out is not None else resolve_path(cfg.out_dir)
+    if cfg.shard is None and not cfg.merge:
+        prestart(min(cfg.jobs, cfg.n_shards))  # the workers' fork server imports while the collection is claimed
     claim_collection(cfg, root)  # another config's collection here: stop, naming the fields that differ
     t0 = time.perf_counter()
     if cfg.merge:

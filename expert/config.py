@@ -15,8 +15,9 @@ class CollectAppConfig(TwinRunConfig):
     """``braille-collect``: collect demonstration shards, merge them, or validate a dataset.
 
     ``shard=null`` collects every shard and merges them, the shards shared out over ``jobs`` worker
-    processes (joblib; one process does them all with ``jobs=1``); ``shard=i`` collects only shard i
-    of ``n_shards`` (for ``-m shard=0,1,...`` multiruns; the last shard to finish merges). A group's
+    processes (:func:`common.workers.in_workers`; one process does them all with ``jobs=1``);
+    ``shard=i`` collects only shard i of ``n_shards`` (for ``-m shard=0,1,...`` multiruns; the last
+    shard to finish merges). A group's
     data depend neither on the sharding nor on ``jobs``: the dataset is the same byte for byte.
     """
 

@@ -113,6 +113,9 @@ def finished_stages(cfg: PipelineAppConfig, dirs: dict[str, Path]) -> dict[str, 
 
 def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
     """Run the stages; returns the path of ``report.md``."""
+    from common.workers import prestart
+
+    prestart(max(cfg.collect.jobs, cfg.read.jobs))  # the stages' workers' fork server imports meanwhile
     from expert.factory import collect_all
     from learn.closed_loop.run import run_reading
     from learn.train import train

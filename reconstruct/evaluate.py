@@ -10,7 +10,8 @@
   accuracy actually drawn, line accuracy (decoded text = plate text after
   :func:`reconstruct.decode.normalise_text`) and character error rate.
 
-Lines are decoded in ``jobs`` worker processes (joblib); the result does not depend on ``jobs``.
+Lines are decoded in ``jobs`` worker processes (:func:`common.workers.in_workers`); the result does
+not depend on ``jobs``.
 """
 
 from __future__ import annotations

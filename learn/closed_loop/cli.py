@@ -15,11 +15,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from common.app import hydra_main
+from common.workers import prestart
 from learn.closed_loop.config import ReadAppConfig
-from learn.closed_loop.run import run_reading
 
 
 def _run(app: ReadAppConfig, out: Path) -> None:
+    prestart(app.jobs)  # the workers' fork server imports while this process imports and checks
+    from learn.closed_loop.run import run_reading
+
     run_reading(app, out)
     print((out / "table2.md").read_text())
     wrote = [str(out / "table2.json"), str(out / "retained")]

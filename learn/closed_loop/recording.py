@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import weakref
 
-import cv2
 import numpy as np
 
 from learn.closed_loop.reconstruction import LineResult
@@ -13,7 +12,7 @@ _PNG: dict[int, tuple[weakref.ref, bytes]] = {}  # id of a live image → (a wea
 
 
 def png(image: np.ndarray) -> bytes:
-    """``image`` as PNG bytes, encoded once while the array lives.
+    """``image`` as PNG bytes (:func:`twin.recording.png`), encoded once while the array lives.
 
     The strategies that share a press retain the same image array (:class:`learn.closed_loop.loop.Presses`),
     so each of their recordings logs the same bytes without encoding them again. An entry goes with its
@@ -23,7 +22,9 @@ def png(image: np.ndarray) -> bytes:
     hit = _PNG.get(key)
     if hit is not None and hit[0]() is image:
         return hit[1]
-    data = cv2.imencode(".png", image)[1].tobytes()
+    from twin.recording import png as encode  # rerun (twin.recording's import) only where a recording is made
+
+    data = encode(image)
     _PNG[key] = (weakref.ref(image, lambda _ref, key=key: _PNG.pop(key, None)), data)
     return data
 

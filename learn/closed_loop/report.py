@@ -207,12 +207,19 @@ def line_figure(results: list[LineResult], path: Path, title: str) -> None:
     cv2.imwrite(str(path), np.vstack([head, *(np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0))) for r in rows)]))
 
 
-def bar_chart(table: dict, path: Path) -> None:
-    """Table II against the paper (tactile quality, reconstruction, line accuracy)."""
+def import_pyplot():
+    """Pyplot (matplotlib) on the Agg backend (≈ 1.9 s to import the first time)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def bar_chart(table: dict, path: Path) -> None:
+    """Table II against the paper (tactile quality, reconstruction, line accuracy)."""
+    plt = import_pyplot()
 
     names = list(table["strategies"])
     metrics = [("tactile_quality", "tactile quality %"), ("reconstruction", "reconstruction (all) %"),

@@ -5,9 +5,9 @@ Per plate one twin (one PyBullet client) with the plate placed once (its placeme
 (:func:`learn.closed_loop.loop.read_lines`: one batched policy call per round). Each line's robot noise
 and press disturbances are seeded from ``(seed, plate, line)`` only, so every strategy meets the same
 placements and disturbances, and the result depends neither on the batching nor on ``jobs``: the plates
-are shared out over ``jobs`` worker processes (joblib), each reading its plates and writing their
-retained sets and figures; the parent gathers the lines in plate order and writes the recordings and
-Table II.
+are shared out over ``jobs`` worker processes (:func:`common.workers.in_workers`), each reading its
+plates and writing their retained sets and figures; the parent gathers the lines in plate order and
+writes the recordings and Table II.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 import zipfile
 import zlib
@@ -38,7 +39,7 @@ from learn.closed_loop.config import ReadAppConfig
 from learn.closed_loop.loop import LineJob, LineReading, Presses, read_lines
 from learn.closed_loop.reconstruction import LineResult, LineScore, reconstruct_line
 from learn.closed_loop.recording import log_line
-from learn.closed_loop.report import bar_chart, line_figure, strategy_metrics, table2_markdown
+from learn.closed_loop.report import bar_chart, import_pyplot, line_figure, strategy_metrics, table2_markdown
 from learn.closed_loop.strategies import make_strategy, strategy_class
 from plates.builder import load_or_build_layout, load_or_build_plate
 from plates.corpus import corpus
@@ -349,6 +350,8 @@ def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
     if learn:
         model = learn_cell_errors(cfg, out)
     t1 = time.perf_counter()
+    if cfg.figures:  # the chart's imports while this process waits for the workers
+        threading.Thread(target=import_pyplot, name="import-pyplot", daemon=True).start()
     found, presses = _read_all(cfg, out, model.to_json() if model is not None else None)
     seconds = round(time.perf_counter() - t1, 2)
     merged = _merge_recordings(out, list(cfg.strategies)) if cfg.record else None

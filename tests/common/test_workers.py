@@ -1,4 +1,8 @@
-"""Worker processes exit when the process that started them is killed (common.workers)."""
+"""Worker processes (common.workers).
+
+Results in order, the first error at once, the caller's directory and environment, and no worker
+outliving the process that started it.
+"""
 
 import os
 import signal
@@ -61,5 +65,88 @@ def test_a_worker_exits_when_its_parent_is_killed_and_would_not_otherwise(tmp_pa
         assert not any(map(_gone, unguarded))  # the control: plain loky workers carry on as orphans
     finally:
         for pid in guarded + unguarded:
+            if not _gone(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def _write_pid_and_sleep(path: str, seconds: float) -> int:
+    with open(path + ".tmp", "w") as f:
+        f.write(str(os.getpid()))
+    os.replace(path + ".tmp", path)
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def _fail_once_started(path: str) -> None:
+    deadline = time.monotonic() + 60
+    while not Path(path).is_file() and time.monotonic() < deadline:  # the other task is running
+        time.sleep(0.05)
+    raise ValueError(f"failed while {Path(path).name} runs")
+
+
+def _where_and_threads(key: str) -> tuple:
+    import numpy as np  # noqa: F401  (imported in the fork server already)
+
+    return os.getcwd(), os.environ.get(key), os.environ.get("OMP_NUM_THREADS"), "numpy" in sys.modules
+
+
+def test_in_workers_returns_in_order_in_the_callers_directory_and_environment(tmp_path, monkeypatch):
+    from common.workers import in_workers
+
+    monkeypatch.chdir(tmp_path)  # after any earlier test started the fork server elsewhere
+    monkeypatch.setenv("BRAILLE_TWIN_TEST_KEY", "here")
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    got = in_workers(2, _where_and_threads, [("BRAILLE_TWIN_TEST_KEY",)] * 3)
+    assert got == [(str(tmp_path), "here", "1", True)] * 3  # BLAS/OpenMP pools pinned to one thread
+    assert os.environ.get("OMP_NUM_THREADS") is None  # this process's environment is left as it was
+    assert in_workers(2, _write_pid_and_sleep, [(str(tmp_path / f"p{k}"), 0.0) for k in range(3)]) == [
+        int((tmp_path / f"p{k}").read_text()) for k in range(3)]
+
+
+def test_in_workers_raises_the_first_error_at_once_and_stops_the_other_workers(tmp_path):
+    from common.workers import in_workers
+
+    pidfile = tmp_path / "sleeper.pid"
+    try:
+        in_workers(2, _sleep_or_fail, [(str(pidfile), "sleep"), (str(pidfile), "fail")])
+    except ValueError as err:
+        assert "failed while sleeper.pid runs" in str(err)
+    else:
+        raise AssertionError("in_workers did not raise the worker's error")
+    assert _gone(int(pidfile.read_text()))  # the 60 s task was stopped, not waited for
+
+
+def _sleep_or_fail(path: str, what: str):
+    return _write_pid_and_sleep(path, 60) if what == "sleep" else _fail_once_started(path)
+
+
+def test_in_workers_workers_exit_when_their_parent_is_killed(tmp_path):
+    pidfiles = [tmp_path / f"worker-{k}.pid" for k in range(2)]
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path[:0] = [{str(ROOT)!r}, {str(Path(__file__).parent)!r}]
+        if __name__ == "__main__":
+            from common.workers import in_workers
+            from test_workers import _write_pid_and_sleep
+            in_workers(2, _write_pid_and_sleep, [(p, 60) for p in {[str(p) for p in pidfiles]!r}])
+    """)
+    (tmp_path / "parent.py").write_text(script)
+    parent = subprocess.Popen([sys.executable, str(tmp_path / "parent.py")], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not all(p.is_file() for p in pidfiles):
+            assert parent.poll() is None and time.monotonic() < deadline, "the workers never started"
+            time.sleep(0.2)
+    finally:
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+    workers = [int(p.read_text()) for p in pidfiles]
+    try:
+        deadline = time.monotonic() + 10
+        while not all(map(_gone, workers)) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert all(map(_gone, workers)), "a worker outlived its parent"
+    finally:
+        for pid in workers:
             if not _gone(pid):
                 os.kill(pid, signal.SIGKILL)

@@ -190,13 +190,13 @@ def test_quick_pipeline_end_to_end(tmp_path):
 
 
 def test_read_cli_says_only_what_it_wrote(tmp_path, monkeypatch, capsys):
-    from learn.closed_loop import cli
+    from learn.closed_loop import cli, run
 
-    monkeypatch.setattr(cli, "run_reading", lambda app, out: (out / "table2.md").write_text("# Table II\n"))
-    cli._run(ReadAppConfig(figures=False, record=False), tmp_path)
+    monkeypatch.setattr(run, "run_reading", lambda app, out: (out / "table2.md").write_text("# Table II\n"))
+    cli._run(ReadAppConfig(figures=False, record=False, jobs=1), tmp_path)
     said = capsys.readouterr().out
     assert "table2.json" in said and "figures" not in said and ".rrd" not in said
-    cli._run(ReadAppConfig(), tmp_path)
+    cli._run(ReadAppConfig(jobs=1), tmp_path)
     said = capsys.readouterr().out
     assert "figures" in said and "read_*.rrd" in said
 
@@ -400,7 +400,9 @@ def test_a_retained_image_is_encoded_once_for_every_recording(monkeypatch):
     from learn.closed_loop import recording
 
     image = np.random.default_rng(3).integers(0, 256, (40, 70), dtype=np.uint8)
-    want = cv2.imencode(".png", image)[1].tobytes()
+    want = recording.png(image)
+    assert np.array_equal(cv2.imdecode(np.frombuffer(want, np.uint8), cv2.IMREAD_UNCHANGED), image)  # lossless
+    recording._PNG.clear()
     calls = []
     encode = cv2.imencode
     monkeypatch.setattr(cv2, "imencode", lambda *a: (calls.append(a[0]), encode(*a))[1])

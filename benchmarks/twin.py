@@ -69,8 +69,8 @@ def bench_sensor(plate, hm, frames: int) -> dict:
     out["first_frame_s"] = round(first, 3)
     # the contact solve alone, on each case's interference: few-cell (compiled) vs FFT iteration, side by side
     captured = []
-    solve, default = sensor.gel.solve, sensor.gel.dense_max
-    sensor.gel.solve = lambda g: captured.append(g.copy()) or solve(g)
+    solve, pressure, default = sensor.gel.solve, sensor.gel.pressure, sensor.gel.dense_max
+    sensor.gel.pressure = lambda g: captured.append(np.array(g, np.float64)) or pressure(g)  # a frame solves here
     for name, T in (("ideal_contact", ideal), ("tilted_deep", tilted)):
         captured.clear()
         sensor.render(hm, T, rng)
@@ -83,7 +83,7 @@ def bench_sensor(plate, hm, frames: int) -> dict:
                 solve(g)
             row[f"{label}_ms"] = round((time.perf_counter() - t0) / frames * 1000, 3)
         out[f"contact_solve_{name}"] = row
-    sensor.gel.solve, sensor.gel.dense_max = solve, default
+    sensor.gel.pressure, sensor.gel.dense_max = pressure, default
     return out
 
 

@@ -31,3 +31,16 @@ def test_read_benchmark_reconstructs_a_line_compares_lockstep_with_line_by_line_
     assert run["presses"]["asked"] >= run["presses"]["pressed"] > 0
     assert 0 < run["reading_s"] < run["wall_s"]
     assert "reading_target" not in out  # a reduced reading is not held against the target
+
+
+def test_twin_benchmark_times_the_sensor_its_contact_solve_the_camera_and_presses():
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.twin", "--frames", "3", "--presses", "2"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout)
+    sensor = out["sensor"]
+    for case in ("ideal_contact", "tilted_deep"):
+        solve = sensor[f"contact_solve_{case}"]  # the solve of the interference the frame met
+        assert solve["cells_in_reach"] > 0 and solve["auto_ms"] > 0 and solve["fft_only_ms"] > 0
+        assert sensor[case]["frames_per_s"] > 0
+    assert all(r > 0 for r in out["ratio_sensor_over_camera"].values())

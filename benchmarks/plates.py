@@ -1,10 +1,13 @@
 """Seconds to translate, lay out, mesh and height-map a 4-line plate of each language (JSON).
 
     .venv/bin/python -m benchmarks.plates [--repeats 3]     # or: python benchmarks/plates.py
+    .venv/bin/python -m benchmarks.plates --corpus-jobs 1,2 # also: all 20 corpus plates, braille-plates' run
 
 Plates are the corpus plates en01 and zh01; each stage is timed separately and the median over
 ``--repeats`` runs is reported. The translation cache is cleared before every run, so the
-translation time includes liblouis's per-character checks.
+translation time includes liblouis's per-character checks. ``--corpus-jobs`` builds and writes the
+whole corpus (what the main job's plates stage does, :func:`plates.builder.run`) with each ``jobs``
+value in turn, into temporary folders, and checks that the files are the same.
 """
 
 from __future__ import annotations
@@ -60,9 +63,32 @@ def bench(plate_id: str, repeats: int) -> dict:
     return out
 
 
+def bench_corpus(jobs: list[int]) -> dict:
+    """Wall time of building every corpus plate with each ``jobs`` (side by side), and whether the files agree."""
+    import tempfile
+
+    from plates.builder import run
+    from plates.config import PlatesAppConfig
+
+    out, digests = {}, []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in jobs:
+            root = Path(tmp) / f"jobs{n}"
+            t0 = time.perf_counter()
+            index = run(PlatesAppConfig(progress=False, jobs=n), root)
+            out[f"jobs={n}"] = {"wall_s": round(time.perf_counter() - t0, 2), "plates": len(index)}
+            digests.append({str(f.relative_to(root)): f.read_bytes() for f in sorted(root.rglob("*"))
+                            if f.is_file() and f.name != "plates.json"})
+    out["same_files"] = all(d == digests[0] for d in digests)
+    if len(jobs) > 1:
+        out["speedup"] = round(out[f"jobs={jobs[0]}"]["wall_s"] / out[f"jobs={jobs[-1]}"]["wall_s"], 2)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--corpus-jobs", default=None, help="comma-separated jobs= values: build the whole corpus")
     args = parser.parse_args()
     result = {
         "benchmark": "plates",
@@ -71,6 +97,8 @@ def main() -> None:
         "en": bench("en01", args.repeats),
         "zh": bench("zh01", args.repeats),
     }
+    if args.corpus_jobs:
+        result["corpus"] = bench_corpus([int(v) for v in args.corpus_jobs.split(",")])
     print(json.dumps(result, indent=1))
 
 

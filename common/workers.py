@@ -31,7 +31,9 @@ import select
 import threading
 import time
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
 
 # What the fork server imports before it forks a worker: the third-party libraries whose imports
 # dominate a worker's start (torch 2.1 s, torchvision 1.6 s of which torch._dynamo 1.5 s, trimesh
@@ -45,7 +47,8 @@ THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BL
 
 _watched_parent: int | None = None
 _context = None
-_context_lock = threading.Lock()
+_context_lock = threading.RLock()
+_executors: dict[int, ProcessPoolExecutor] = {}  # kept pools by size (:func:`in_workers`)
 
 
 def prestart(n_jobs: int) -> None:
@@ -145,8 +148,22 @@ def _stop(executor: ProcessPoolExecutor) -> None:
     executor.shutdown(wait=True, cancel_futures=True)
 
 
-def in_workers(n_jobs: int, fn: Callable, calls: Iterable[tuple]) -> list:
+def _executor(n: int, fresh: bool = False) -> ProcessPoolExecutor:
+    """The pool of ``n`` workers, kept between calls (so are their imports and caches); a new one if ``fresh``."""
+    with _context_lock:
+        executor = _executors.get(n)
+        if executor is None or fresh:
+            executor = _executors[n] = ProcessPoolExecutor(max_workers=n, mp_context=_fork_server())
+        return executor
+
+
+def in_workers(n_jobs: int, fn: Callable, calls: Iterable[tuple],
+               on_result: Callable[[int, Any], None] | None = None) -> list:
     """``[fn(*args) for args in calls]`` on ``n_jobs`` worker processes (see the module docstring), in order.
+
+    ``on_result(k, result)``, if given, is called here as each call finishes (in the order they do).
+    The workers stay for the next call with as many (a pipeline's stages: what a worker has imported
+    and cached, a decoder's lexicons say, it keeps).
 
     ``fn`` and the arguments must pickle (a module-level function); it runs in this process's working
     directory and environment (but for :data:`THREAD_VARS`). The first of ``fn``'s exceptions to
@@ -155,16 +172,29 @@ def in_workers(n_jobs: int, fn: Callable, calls: Iterable[tuple]) -> list:
     """
     calls = [tuple(args) for args in calls]
     env = {k: v for k, v in os.environ.items() if k not in THREAD_VARS}
-    executor = ProcessPoolExecutor(max_workers=max(1, min(n_jobs, len(calls))), mp_context=_fork_server())
+    n = max(1, min(n_jobs, len(calls)))
+    executor = _executor(n)
     try:
-        futures = [executor.submit(_guarded, fn, args, os.getpid(), os.getcwd(), env) for args in calls]
-        wait(futures, return_when=FIRST_EXCEPTION)
-        for f in futures:
-            if f.done() and f.exception() is not None:
-                raise f.exception()
-        out = [f.result() for f in futures]
+        try:
+            futures = [executor.submit(_guarded, fn, args, os.getpid(), os.getcwd(), env) for args in calls]
+        except BrokenProcessPool:  # a worker of the kept pool died since its last call
+            executor = _executor(n, fresh=True)
+            futures = [executor.submit(_guarded, fn, args, os.getpid(), os.getcwd(), env) for args in calls]
+        pending, reported = set(futures), set()
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED if on_result else FIRST_EXCEPTION)
+            for f in futures:
+                if f.done() and f.exception() is not None:
+                    raise f.exception()
+            if on_result is not None:
+                for k, f in enumerate(futures):
+                    if f in done and f not in reported:
+                        reported.add(f)
+                        on_result(k, f.result())
+        return [f.result() for f in futures]
     except BaseException:
+        with _context_lock:
+            if _executors.get(n) is executor:
+                del _executors[n]
         _stop(executor)
         raise
-    executor.shutdown(wait=True)
-    return out

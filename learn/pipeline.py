@@ -77,7 +77,7 @@ def _stage(cfg: PipelineAppConfig, stage: str, dirs: dict[str, Path]):
     if stage == "plates":
         pc = PlatesAppConfig(progress=cfg.progress)
         pc.corpus.ids = cfg.plate_ids
-        return pc, fingerprint(pc, exclude=("preview",))
+        return pc, fingerprint(pc, exclude=("preview", "jobs"))
     if stage == "collect":
         c = cfg.collect
         c.out_dir, c.seed, c.perturbation, c.progress = str(dirs["collect"]), cfg.seed, cfg.demo_perturbation, True
@@ -115,7 +115,7 @@ def run_pipeline(cfg: PipelineAppConfig, root: Path) -> Path:
     """Run the stages; returns the path of ``report.md``."""
     from common.workers import prestart
 
-    prestart(max(cfg.collect.jobs, cfg.read.jobs))  # the stages' workers' fork server imports meanwhile
+    prestart(max(PlatesAppConfig().jobs, cfg.collect.jobs, cfg.read.jobs))  # their fork server imports meanwhile
     from expert.factory import collect_all
     from learn.closed_loop.run import run_reading
     from learn.train import train

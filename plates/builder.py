@@ -134,11 +134,11 @@ def index_entry(plate: Plate, cfg: PlatesAppConfig) -> dict:
 def plate_fingerprint(req: PlateRequest, cfg: PlatesAppConfig) -> dict:
     """What one plate's files depend on (:mod:`common.stamp`): its text and its build settings.
 
-    The plate, mesh, height-map and window settings count; the selection of other plates, previews
-    and the (unused) seed do not.
+    The plate, mesh, height-map and window settings count; the selection of other plates, previews,
+    the worker processes and the (unused) seed do not.
     """
-    return fingerprint(cfg, exclude=("preview", "corpus", "seed", "plate.lines", "plate.text_file", "plate.plate_id",
-                                     "plate.language"),
+    return fingerprint(cfg, exclude=("preview", "corpus", "seed", "jobs", "plate.lines", "plate.text_file",
+                                     "plate.plate_id", "plate.language"),
                        extra={"plate_id": req.plate_id, "language": req.language, "lines": list(req.lines)})
 
 
@@ -150,7 +150,9 @@ def run(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
     keeps it (nothing is rebuilt); with another config the run stops before building anything and
     names the plate and the fields that differ, unless ``overwrite=true`` (that plate is rebuilt).
     The index is rewritten (atomically) after each plate, so a run that is interrupted keeps every
-    plate it finished, listed, and a rerun builds only the rest.
+    plate it finished, listed, and a rerun builds only the rest. The plates are built in ``cfg.jobs``
+    worker processes (:func:`common.workers.in_workers`), each plate whole in one; the files do not
+    depend on it, and the index lists the plates in the order asked for.
 
     Raises:
         RunMismatchError: a requested plate exists in ``out_dir`` built with another (or no recorded) config.
@@ -173,22 +175,48 @@ def run(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
     if clashes:
         raise RunMismatchError(f"out_dir={out_dir} holds plates built with another config: {'; '.join(clashes)}. "
                                "To keep them, write elsewhere (out_dir=...); to rebuild them, overwrite=true")
-    index: dict[str, dict] = dict(keep)
     todo = [r for r in reqs if r.plate_id not in keep]
-    bar = tqdm(todo, desc="plates", unit="plate", disable=not cfg.progress or len(todo) < 2)
-    for req in bar:
-        t0 = time.perf_counter()
-        plate = build_plate(req, cfg.plate)
-        write_plate_dir(out_dir, plate.plate_id, plate_files(plate, cfg))
-        index[plate.plate_id] = index_entry(plate, cfg) | {"seconds": round(time.perf_counter() - t0, 3),
-                                                           "config_hash": config_hash(stamps[req.plate_id]),
-                                                           "config": stamps[req.plate_id]}
-        bar.set_postfix(plate=plate.plate_id, dots=len(plate.dot_centres()))
+    built: dict[str, dict] = {}
+    bar = tqdm(total=len(todo), desc="plates", unit="plate", disable=not cfg.progress or len(todo) < 2)
+
+    def finished(k: int, got: tuple[dict, int]) -> None:
+        entry, dots = got
+        pid = todo[k].plate_id
+        built[pid] = entry | {"config_hash": config_hash(stamps[pid]), "config": stamps[pid]}
+        bar.update(1)
+        bar.set_postfix(plate=pid, dots=dots)
         # the index after every plate: an interrupted run keeps (and a rerun skips) the plates it finished
-        atomic_write_json(index_path, existing | index, sort_keys=False)
+        atomic_write_json(index_path, existing | _in_order(keep, built, todo), sort_keys=False)
+
+    calls = [(req, cfg, out_dir) for req in todo]
+    n = max(1, min(cfg.jobs, len(todo)))
+    try:
+        if n == 1:
+            for k, args in enumerate(calls):
+                finished(k, _build_and_write(*args))
+        else:
+            from common.workers import in_workers
+
+            in_workers(n, _build_and_write, calls, on_result=finished)
+    finally:
+        bar.close()
+    index = _in_order(keep, built, todo)
     if not todo:
         atomic_write_json(index_path, existing | index, sort_keys=False)
     return index
+
+
+def _build_and_write(req: PlateRequest, cfg: PlatesAppConfig, out_dir: Path) -> tuple[dict, int]:
+    """Build one plate and write its folder; returns its index entry (without the config) and its dot count."""
+    t0 = time.perf_counter()
+    plate = build_plate(req, cfg.plate)
+    write_plate_dir(out_dir, plate.plate_id, plate_files(plate, cfg))
+    return index_entry(plate, cfg) | {"seconds": round(time.perf_counter() - t0, 3)}, len(plate.dot_centres())
+
+
+def _in_order(keep: dict[str, dict], built: dict[str, dict], todo: list[PlateRequest]) -> dict[str, dict]:
+    """The kept plates' entries, then the built ones in the order asked for (as one process builds them)."""
+    return dict(keep) | {r.plate_id: built[r.plate_id] for r in todo if r.plate_id in built}
 
 
 def plates_finished(out_dir: str | Path, plate_ids: list[str]) -> bool:

@@ -154,6 +154,12 @@ class PlatesAppConfig(RunConfig):
     heightmap: HeightMapConfig = field(default_factory=HeightMapConfig)
     window: SensingWindow = field(default_factory=SensingWindow)  # counts each line's locations (plates.json)
     preview: bool = True
+    jobs: int = 2  # worker processes the plates are built in (the files do not depend on it)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 1 <= self.jobs <= 64:
+            raise ValueError(f"jobs={self.jobs}: allowed 1..64 worker processes")
 
 
 register_schema("plates_schema", PlatesAppConfig)  # the first entry of conf/plates.yaml's defaults

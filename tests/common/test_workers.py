@@ -99,8 +99,11 @@ def test_in_workers_returns_in_order_in_the_callers_directory_and_environment(tm
     got = in_workers(2, _where_and_threads, [("BRAILLE_TWIN_TEST_KEY",)] * 3)
     assert got == [(str(tmp_path), "here", "1", True)] * 3  # BLAS/OpenMP pools pinned to one thread
     assert os.environ.get("OMP_NUM_THREADS") is None  # this process's environment is left as it was
-    assert in_workers(2, _write_pid_and_sleep, [(str(tmp_path / f"p{k}"), 0.0) for k in range(3)]) == [
-        int((tmp_path / f"p{k}").read_text()) for k in range(3)]
+    seen = []
+    got = in_workers(2, _write_pid_and_sleep, [(str(tmp_path / f"p{k}"), 0.0) for k in range(3)],
+                     on_result=lambda k, pid: seen.append((k, pid)))
+    assert got == [int((tmp_path / f"p{k}").read_text()) for k in range(3)]
+    assert sorted(seen) == list(enumerate(got))  # each result reported once, as it came
 
 
 def test_in_workers_raises_the_first_error_at_once_and_stops_the_other_workers(tmp_path):

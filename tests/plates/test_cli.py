@@ -86,6 +86,7 @@ def test_rewrite_replaces_a_plate_atomically(tmp_path):
         ("heightmap.resolution_mm=2", "heightmap.resolution_mm"),
         ("window.step_mm=30", "window.step_mm"),
         ("plate.wrap=true", "plate.max_cells_per_line"),
+        ("jobs=0", "jobs=0: allowed 1..64"),
     ],
 )
 def test_out_of_range_configs_name_field_and_value(override, message):
@@ -159,7 +160,7 @@ def test_an_interrupted_run_keeps_the_plates_it_finished_and_a_rerun_builds_the_
     """plates.json is rewritten after each plate: a kill after the first leaves it listed, complete, kept."""
     import plates.builder as builder
 
-    cfg = config("corpus.ids=[en06,zh06,en07]", "preview=false")
+    cfg = config("corpus.ids=[en06,zh06,en07]", "preview=false", "jobs=1")  # the monkeypatch is this process's
     real, built = builder.build_plate, []
 
     def killed_after_one(req, pc):
@@ -180,6 +181,24 @@ def test_an_interrupted_run_keeps_the_plates_it_finished_and_a_rerun_builds_the_
     monkeypatch.setattr(builder, "build_plate", lambda req, pc: rebuilt.append(req.plate_id) or real(req, pc))
     assert list(run(cfg, tmp_path)) == ids and rebuilt == ["zh06", "en07"]
     assert builder.plates_finished(tmp_path, ids)  # what the pipeline's plates stage asks before skipping
+
+
+def test_plates_built_in_worker_processes_are_the_same_files_listed_in_the_same_order(tmp_path):
+    """jobs=2 builds each plate whole in a worker: the same bytes, the index in the order asked for."""
+    ids = "corpus.ids=[zh06,en06,en07]"
+    one = run(config(ids, "preview=false", "jobs=1"), tmp_path / "one")
+    two = run(config(ids, "preview=false", "jobs=2"), tmp_path / "two")
+    assert list(one) == list(two) == ["zh06", "en06", "en07"]
+    index = json.loads((tmp_path / "two" / "plates.json").read_text(encoding="utf-8"))
+    assert list(index) == list(one)
+    for pid in one:
+        assert {k: v for k, v in one[pid].items() if k != "seconds"} == {k: v for k, v in two[pid].items()
+                                                                          if k != "seconds"}
+        files = sorted(p.name for p in (tmp_path / "one" / pid).iterdir())
+        assert files == sorted(p.name for p in (tmp_path / "two" / pid).iterdir()) and files
+        for name in files:
+            assert (tmp_path / "one" / pid / name).read_bytes() == (tmp_path / "two" / pid / name).read_bytes()
+    assert run(config(ids, "preview=false", "jobs=1"), tmp_path / "two") == two  # jobs is not the plates' config
 
 
 @pytest.mark.parametrize("pipeline", ["default", "quick"])

@@ -42,11 +42,16 @@ def _orphan_workers(tmp_path: Path, guard: bool) -> list[int]:
 
         Parallel(n_jobs=2, backend="loky")(delayed(work)(p, {guard}) for p in {[str(p) for p in pidfiles]!r})
     """)
-    parent = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
+    return _kill_once_started([sys.executable, "-c", script], pidfiles)
+
+
+def _kill_once_started(command: list[str], pidfiles: list[Path]) -> list[int]:
+    """Run ``command`` (a parent of workers); SIGKILL it once every worker wrote its pid; the workers' pids."""
+    parent = subprocess.Popen(command, start_new_session=True)
     try:
         deadline = time.monotonic() + 120
         while not all(p.is_file() for p in pidfiles):
-            assert parent.poll() is None and time.monotonic() < deadline, "the worker never started"
+            assert parent.poll() is None and time.monotonic() < deadline, "the workers never started"
             time.sleep(0.2)
     finally:
         parent.send_signal(signal.SIGKILL)
@@ -134,16 +139,7 @@ def test_in_workers_workers_exit_when_their_parent_is_killed(tmp_path):
             in_workers(2, _write_pid_and_sleep, [(p, 60) for p in {[str(p) for p in pidfiles]!r}])
     """)
     (tmp_path / "parent.py").write_text(script)
-    parent = subprocess.Popen([sys.executable, str(tmp_path / "parent.py")], start_new_session=True)
-    try:
-        deadline = time.monotonic() + 120
-        while not all(p.is_file() for p in pidfiles):
-            assert parent.poll() is None and time.monotonic() < deadline, "the workers never started"
-            time.sleep(0.2)
-    finally:
-        parent.send_signal(signal.SIGKILL)
-        parent.wait()
-    workers = [int(p.read_text()) for p in pidfiles]
+    workers = _kill_once_started([sys.executable, str(tmp_path / "parent.py")], pidfiles)
     try:
         deadline = time.monotonic() + 10
         while not all(map(_gone, workers)) and time.monotonic() < deadline:

@@ -6,18 +6,18 @@ once, as early as the app knows it will need workers (:func:`prestart`), that im
 torchvision, OpenCV, PyBullet, trimesh, numba and scipy (:data:`PRELOAD`, ≈ 4 s) while this process
 goes on with its own start-up, and then forks each worker from that state — a worker begins work
 in milliseconds instead of importing for ≈ 5 s on every core. The server itself is single-threaded
-and has run nothing but imports (no OpenMP region, no recording stream: rerun is imported by the
-workers themselves), which is what makes forking it safe; its environment pins the BLAS and OpenMP
-pools of the workers to one thread (each task sets torch's and OpenCV's threads itself), so a
-worker's numbers do not depend on how many cores the machine has.
+(checked: one thread after its imports) and has run nothing but imports (no OpenMP region, no
+recording stream: rerun is imported by the workers themselves), which is what makes forking it
+safe; its environment pins the BLAS and OpenMP pools of the workers to one thread (each task sets
+torch's and OpenCV's threads itself), so a worker's numbers do not depend on how many cores the
+machine has. The pool of workers is kept for the next call with as many.
 
 Ctrl-C reaches the whole process group and stops them all; a signal to the parent alone (a
 scheduler's SIGTERM, an out-of-memory kill, ``kill <pid>``) does not: each worker would finish its
 task as an orphan — holding a shard's lock, writing into a folder that a re-run is about to clear or
 check. So each worker watches the process that asked for it (:func:`exit_with_parent`) and exits
-with it. Every file they write is written atomically
-(:mod:`common.io`), so a worker that exits at any moment loses only the piece in flight (a group, a
-line), which the re-run redoes.
+with it. Every file they write is written atomically (:mod:`common.io`), so a worker that exits at
+any moment loses only the piece in flight (a group, a line), which the re-run redoes.
 
 As with any multiprocessing start method other than fork, a script that calls :func:`in_workers` must
 guard its top level with ``if __name__ == "__main__":`` (the console scripts and ``python -m`` do).

@@ -54,9 +54,10 @@ _executors: dict[int, ProcessPoolExecutor] = {}  # kept pools by size (:func:`in
 def prestart(n_jobs: int) -> None:
     """Start the fork server now if ``n_jobs`` > 1, so that it imports while this process goes on.
 
-    Idempotent; :func:`in_workers` starts it too. Call it as early as an app knows its ``jobs``.
+    Idempotent; :func:`in_workers` starts it too. Call it as early as an app knows its ``jobs``. Not
+    in a worker process (a Hydra joblib multirun's job: :func:`in_workers` uses loky's workers there).
     """
-    if n_jobs > 1:
+    if n_jobs > 1 and multiprocessing.parent_process() is None:
         _fork_server()
 
 
@@ -157,6 +158,26 @@ def _executor(n: int, fresh: bool = False) -> ProcessPoolExecutor:
         return executor
 
 
+def _in_loky_workers(n: int, fn: Callable, calls: list[tuple], on_result) -> list:
+    """:func:`in_workers` from inside a worker process (a Hydra joblib multirun's job): joblib's loky workers.
+
+    A fork server and a kept pool started there kept the job's process from exiting at the end of a
+    multirun (reproduced); loky's nested workers do not. They import for themselves (no fork server).
+    """
+    from joblib import Parallel, delayed
+
+    out = Parallel(n_jobs=n, backend="loky")(delayed(_guarded_by_ppid)(fn, args) for args in calls)
+    for k, got in enumerate(out):
+        if on_result is not None:
+            on_result(k, got)
+    return out
+
+
+def _guarded_by_ppid(fn: Callable, args: tuple):
+    exit_with_parent()
+    return fn(*args)
+
+
 def in_workers(n_jobs: int, fn: Callable, calls: Iterable[tuple],
                on_result: Callable[[int, Any], None] | None = None) -> list:
     """``[fn(*args) for args in calls]`` on ``n_jobs`` worker processes (see the module docstring), in order.
@@ -166,13 +187,17 @@ def in_workers(n_jobs: int, fn: Callable, calls: Iterable[tuple],
     and cached, a decoder's lexicons say, it keeps).
 
     ``fn`` and the arguments must pickle (a module-level function); it runs in this process's working
-    directory and environment (but for :data:`THREAD_VARS`). The first of ``fn``'s exceptions to
-    happen is raised here as soon as it happens, and the other workers are stopped (so is a worker's
-    death: ``concurrent.futures.process.BrokenProcessPool``; and an interrupt of this process).
+    directory and environment (but for :data:`THREAD_VARS`). Called from a worker process itself (a
+    Hydra joblib multirun's job), it uses joblib's loky workers instead (:func:`_in_loky_workers`).
+    The first of ``fn``'s exceptions to happen is raised here as soon as it happens, and the other
+    workers are stopped (so is a worker's death: ``concurrent.futures.process.BrokenProcessPool``;
+    and an interrupt of this process).
     """
     calls = [tuple(args) for args in calls]
-    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARS}
     n = max(1, min(n_jobs, len(calls)))
+    if multiprocessing.parent_process() is not None:
+        return _in_loky_workers(n, fn, calls, on_result)
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARS}
     executor = _executor(n)
     try:
         try:

@@ -149,3 +149,29 @@ def test_in_workers_workers_exit_when_their_parent_is_killed(tmp_path):
         for pid in workers:
             if not _gone(pid):
                 os.kill(pid, signal.SIGKILL)
+
+
+def _nested_in_workers(path: str) -> list[int]:
+    from common.workers import in_workers
+
+    return in_workers(2, _write_pid_and_sleep, [(f"{path}-{k}", 0.0) for k in range(2)])
+
+
+def test_in_workers_runs_inside_a_loky_worker_and_the_process_exits(tmp_path):
+    """A Hydra joblib multirun's job is a loky worker: its own workers start there, and everything exits."""
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path[:0] = [{str(ROOT)!r}, {str(Path(__file__).parent)!r}]
+        if __name__ == "__main__":
+            from joblib import Parallel, delayed
+            from test_workers import _nested_in_workers
+            got = Parallel(n_jobs=2, backend="loky")(delayed(_nested_in_workers)({str(tmp_path)!r} + f"/j{{j}}")
+                                                     for j in range(2))
+            print(got)
+    """)
+    (tmp_path / "multirun.py").write_text(script)
+    proc = subprocess.run([sys.executable, str(tmp_path / "multirun.py")], capture_output=True, text=True,
+                          timeout=120)  # a job's pool that outlived it kept the process from exiting once
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    want = [[int((tmp_path / f"j{j}-{k}").read_text()) for k in range(2)] for j in range(2)]
+    assert proc.stdout.strip() == str(want)

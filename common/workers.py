@@ -104,27 +104,25 @@ def exit_with_parent(poll_s: float = 0.5, parent: int | None = None) -> None:
     except (AttributeError, OSError):  # not Linux ≥ 5.3, or the parent is already gone
         pidfd = None
 
-    def watch() -> None:
-        if pidfd is not None:
-            select.select([pidfd], [], [])  # readable once the process has exited
-            os._exit(3)
-        while True:
-            time.sleep(poll_s)
-            if by_ppid and os.getppid() != parent:
-                os._exit(3)
-            if not by_ppid:
-                try:
-                    os.kill(parent, 0)
-                except ProcessLookupError:
-                    os._exit(3)
-                except PermissionError:
-                    pass
-
-    if pidfd is None and not by_ppid:
+    def alive() -> bool:
+        if by_ppid:
+            return os.getppid() == parent
         try:
             os.kill(parent, 0)
         except ProcessLookupError:
-            os._exit(3)
+            return False
+        except PermissionError:
+            pass
+        return True
+
+    def watch() -> None:
+        if pidfd is not None:
+            select.select([pidfd], [], [])  # readable once the process has exited
+        else:
+            while alive():
+                time.sleep(poll_s)
+        os._exit(3)
+
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
@@ -198,24 +196,24 @@ def in_workers(n_jobs: int, fn: Callable, calls: Iterable[tuple],
     if multiprocessing.parent_process() is not None:
         return _in_loky_workers(n, fn, calls, on_result)
     env = {k: v for k, v in os.environ.items() if k not in THREAD_VARS}
+    task = (os.getpid(), os.getcwd(), env)
     executor = _executor(n)
     try:
         try:
-            futures = [executor.submit(_guarded, fn, args, os.getpid(), os.getcwd(), env) for args in calls]
+            futures = [executor.submit(_guarded, fn, args, *task) for args in calls]
         except BrokenProcessPool:  # a worker of the kept pool died since its last call
             executor = _executor(n, fresh=True)
-            futures = [executor.submit(_guarded, fn, args, os.getpid(), os.getcwd(), env) for args in calls]
-        pending, reported = set(futures), set()
+            futures = [executor.submit(_guarded, fn, args, *task) for args in calls]
+        index = {f: k for k, f in enumerate(futures)}
+        pending = set(futures)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED if on_result else FIRST_EXCEPTION)
-            for f in futures:
-                if f.done() and f.exception() is not None:
-                    raise f.exception()
+            failed = sorted((f for f in done if f.exception() is not None), key=index.get)
+            if failed:
+                raise failed[0].exception()
             if on_result is not None:
-                for k, f in enumerate(futures):
-                    if f in done and f not in reported:
-                        reported.add(f)
-                        on_result(k, f.result())
+                for f in sorted(done, key=index.get):
+                    on_result(index[f], f.result())
         return [f.result() for f in futures]
     except BaseException:
         with _context_lock:

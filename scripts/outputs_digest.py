@@ -6,7 +6,8 @@
 
 What is compared: the dataset's data files (its ``checksums.json``) and its info/stats, every plate's
 files, ``table1.json`` and ``table2.json`` (without wall-clock seconds), the training curves, the
-weights of ``policy.pt``, and every retained set ``read/retained/*/*.npz``. What is left out is what
+weights of ``policy.pt``, and every retained set ``read/retained/*/*.npz`` (its arrays and decoded
+images, so that the digest does not depend on how the images are stored). What is left out is what
 legitimately differs between two runs of the same config: timings, the git commit and the paths in
 provenance, figures (PNG metadata is byte-stable, but they are derived from the compared data).
 """
@@ -19,6 +20,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from learn.closed_loop.retained import load_retained
 
 
 def _sha(data: bytes) -> str:
@@ -68,11 +71,11 @@ def digest(root: Path) -> dict:
             h.update(ck["model"][k].numpy().tobytes())
         out["train/policy.pt[model]"] = h.hexdigest()[:16]
     for p in sorted((root / "read" / "retained").glob("*/*.npz")):
-        with np.load(p) as z:
-            h = hashlib.sha256()
-            for k in sorted(z.files):
-                h.update(k.encode())
-                h.update(np.ascontiguousarray(z[k]).tobytes())
+        z = load_retained(p)  # the decoded images: the same digest whichever way they are stored
+        h = hashlib.sha256()
+        for k in sorted(z):
+            h.update(k.encode())
+            h.update(np.ascontiguousarray(z[k]).tobytes())
         out[str(p.relative_to(root))] = h.hexdigest()[:16]
     return out
 

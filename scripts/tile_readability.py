@@ -23,6 +23,7 @@ import numpy as np
 
 from learn.closed_loop.config import ReadAppConfig
 from learn.closed_loop.reconstruction import read_tiles
+from learn.closed_loop.retained import load_retained
 from plates.builder import load_or_build_plate
 from twin.inspector import DEFECTS
 from twin.kinematics import invert
@@ -66,10 +67,10 @@ def main() -> None:
                 m = read_tiles(tiles, plate, line_index, cfg, window)[0]  # the run's own reconstruction
                 return (m + [0] * len(truth))[:len(truth)]
 
-            d = np.load(f)
+            d = load_retained(f)
             tiles = [(im, Tinv @ T) for im, T in zip(d["images"], d["T_BS"], strict=True)]
-            verdicts = d["acceptable"] if "acceptable" in d.files else [None] * len(tiles)
-            defects = d["defects"] if "defects" in d.files else [None] * len(tiles)
+            verdicts = d["acceptable"] if "acceptable" in d else [None] * len(tiles)
+            defects = d["defects"] if "defects" in d else [None] * len(tiles)
             fused = read(tiles)
             fused_wrong += sum(a != b for a, b in zip(fused, truth, strict=True))
             cells += len(truth)

@@ -26,6 +26,7 @@ import pybullet as pb
 import rerun as rr
 import rerun.blueprint as rrb
 
+from common.png import encode as png  # the recordings' tactile images (lossless, fast)
 from plates.layout import Plate
 from twin.inspector import Inspection
 
@@ -53,25 +54,6 @@ def blueprint() -> rrb.Blueprint:
         ),
         collapse_panels=True,
     )
-
-
-def png(image: np.ndarray) -> bytes:
-    """Lossless PNG of a uint8 image for a recording: the Sub filter, Huffman-coded (no match search).
-
-    Each row is stored as its difference to the row's previous pixel. A tactile image is sensor noise
-    on a smooth field, where zlib's match search finds little: on the main job's retained images
-    3.4 ms and 115 kB an image, against 5.2 ms and 116 kB with OpenCV's defaults (adaptive filters,
-    run-length matches). OpenCV before 4.11 has no filter flag and takes its default filters.
-    """
-    import cv2
-
-    flags = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
-    if hasattr(cv2, "IMWRITE_PNG_FILTER"):
-        flags += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
-    ok, buf = cv2.imencode(".png", image, flags)
-    if not ok:
-        raise RuntimeError(f"PNG encoding of a {image.shape} {image.dtype} image failed")
-    return buf.tobytes()
 
 
 def partial_path(path: Path) -> Path:

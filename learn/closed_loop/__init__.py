@@ -7,6 +7,7 @@ One module per concern, in the order a reading run uses them:
 - :mod:`~learn.closed_loop.policy`: the trained checkpoint as the loop calls it (image → q̂, Δû);
 - :mod:`~learn.closed_loop.loop`: Algorithm 1 for one line → its retained set D;
 - :mod:`~learn.closed_loop.reconstruction`: D → fused map, refined dots, cells, decoded text;
+- :mod:`~learn.closed_loop.retained`: D on disk (``save_retained``, ``load_retained``);
 - :mod:`~learn.closed_loop.report`: Table II numbers, markdown and figures;
 - :mod:`~learn.closed_loop.recording`: the rerun recording of a reading;
 - :mod:`~learn.closed_loop.run`: every strategy over every plate and line (what ``braille-read`` runs);

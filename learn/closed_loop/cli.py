@@ -7,7 +7,8 @@
 
 Writes ``table2.json``, ``table2.md``, ``table2.png``, ``figures/<strategy>/<plate>.png`` (fused map M
 and refined M_r per line, cell grid, wrong cells in red), ``retained/<strategy>/<plate>_l<j>.npz``
-(the retained set D: images, measured T_BS, q̂) and ``read_<strategy>.rrd``.
+(the retained set D: images as PNG, measured T_BS, q̂; :func:`learn.closed_loop.retained.load_retained`)
+and ``read_<strategy>.rrd``.
 """
 
 from __future__ import annotations

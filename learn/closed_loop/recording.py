@@ -2,31 +2,10 @@
 
 from __future__ import annotations
 
-import weakref
-
 import numpy as np
 
 from learn.closed_loop.reconstruction import LineResult
-
-_PNG: dict[int, tuple[weakref.ref, bytes]] = {}  # id of a live image → (a weak reference to it, its PNG)
-
-
-def png(image: np.ndarray) -> bytes:
-    """``image`` as PNG bytes (:func:`twin.recording.png`), encoded once while the array lives.
-
-    The strategies that share a press retain the same image array (:class:`learn.closed_loop.loop.Presses`),
-    so each of their recordings logs the same bytes without encoding them again. An entry goes with its
-    array (a weak reference's callback), so an id that a later array reuses never finds a stale entry.
-    """
-    key = id(image)
-    hit = _PNG.get(key)
-    if hit is not None and hit[0]() is image:
-        return hit[1]
-    from twin.recording import png as encode  # rerun (twin.recording's import) only where a recording is made
-
-    data = encode(image)
-    _PNG[key] = (weakref.ref(image, lambda _ref, key=key: _PNG.pop(key, None)), data)
-    return data
+from learn.closed_loop.retained import png
 
 
 def log_line(rec, lr: LineResult, index: int) -> None:

@@ -13,7 +13,6 @@ writes the recordings and Table II.
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import logging
 import os
@@ -22,7 +21,6 @@ import subprocess
 import sys
 import threading
 import time
-import zipfile
 import zlib
 from collections.abc import Callable
 from dataclasses import replace
@@ -36,10 +34,11 @@ from common.stamp import claim, fingerprint
 from common.workers import in_workers
 from learn import checkpoint
 from learn.closed_loop.config import ReadAppConfig
-from learn.closed_loop.loop import LineJob, LineReading, Presses, read_lines
+from learn.closed_loop.loop import LineJob, Presses, read_lines
 from learn.closed_loop.reconstruction import LineResult, LineScore, reconstruct_line
 from learn.closed_loop.recording import log_line
 from learn.closed_loop.report import bar_chart, import_pyplot, line_figure, strategy_metrics, table2_markdown
+from learn.closed_loop.retained import save_retained
 from learn.closed_loop.strategies import make_strategy, strategy_class
 from plates.builder import load_or_build_layout, load_or_build_plate
 from plates.corpus import corpus
@@ -48,7 +47,6 @@ from reconstruct.decode import LLMDecoder, NoisyChannelDecoder
 from reconstruct.lexicon import lexicon
 from twin.contact import nominal_trajectory
 from twin.factory import make_twin
-from twin.inspector import DEFECTS
 from twin.perturbation import plate_centre_mm, sample_placement_error
 
 log = logging.getLogger(__name__)
@@ -368,33 +366,3 @@ def run_reading(cfg: ReadAppConfig, out: Path) -> dict:
     (out / "table2.json").write_text(json.dumps(table, indent=1, ensure_ascii=False))
     (out / "table2.md").write_text(table2_markdown(table))
     return table
-
-
-def save_retained(path: Path, reading: LineReading) -> None:
-    """The retained set D of a line as ``.npz`` (images, poses, verdicts; see below).
-
-    Arrays: images, measured T_BS, q̂, accepted, attempts, location, and what only the twin knows: the
-    true ``T_PS``, the inspector's verdict (``acceptable``) and its defect counts (``defects``, one
-    column per :data:`twin.inspector.DEFECTS` class).
-
-    ``np.load`` reads it. Written atomically, deflated at level 1 (5× faster than ``savez_compressed``'s
-    level 6 for 9 % more bytes), with fixed entry times, so equal sets give equal files.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    r = reading.retained
-    arrays = {"images": np.stack([x.image for x in r]) if r else np.zeros((0, 400, 700), np.uint8),
-              "T_BS": np.stack([x.T_BS_measured for x in r]) if r else np.zeros((0, 4, 4)),
-              "q_hat": np.array([x.q_hat for x in r], float), "accepted": np.array([x.accepted for x in r], bool),
-              "attempts": np.array([x.attempts for x in r], int), "location": np.array([x.location for x in r], int),
-              "T_PS_true": np.stack([x.T_PS_true for x in r]) if r else np.zeros((0, 4, 4)),
-              "acceptable": np.array([x.inspection.acceptable for x in r], bool),
-              "defects": np.array([[x.inspection.counts.get(k, 0) for k in DEFECTS] for x in r], int).reshape(-1,
-                                                                                                          len(DEFECTS))}
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w") as z:
-        for name, a in arrays.items():
-            npy = io.BytesIO()
-            np.lib.format.write_array(npy, a, allow_pickle=False)
-            z.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)), npy.getvalue(),
-                       compress_type=zipfile.ZIP_DEFLATED, compresslevel=1)
-    atomic_write_bytes(path, buf.getvalue())

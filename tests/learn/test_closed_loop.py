@@ -11,6 +11,7 @@ from learn.closed_loop.config import ReadAppConfig
 from learn.closed_loop.loop import ReadConfig, read_line
 from learn.closed_loop.reconstruction import reconstruct_line
 from learn.closed_loop.report import strategy_metrics
+from learn.closed_loop.retained import load_retained
 from learn.closed_loop.strategies import strategy_class
 from twin.perturbation import PerturbationConfig, PlacementErrorConfig, PressPerturbationConfig
 from twin.world import TwinWorld
@@ -167,9 +168,10 @@ def test_quick_pipeline_end_to_end(tmp_path):
     assert "report:" in proc.stdout
     # the retained sets carry what the twin knows, and the tile-readability script redoes the run's own
     # reconstruction from them: its fused error is exactly what Table II reports
-    with np.load(out / "read" / "retained" / "single" / "en06_l0.npz") as z:
-        assert z["defects"].shape == (len(z["images"]), 5) and z["T_PS_true"].shape == (len(z["images"]), 4, 4)
-        assert np.array_equal(z["acceptable"], z["defects"].sum(1) == 0)
+    z = load_retained(out / "read" / "retained" / "single" / "en06_l0.npz")
+    assert z["images"].shape == (len(z["q_hat"]), 400, 700) and z["images"].dtype == np.uint8
+    assert z["defects"].shape == (len(z["images"]), 5) and z["T_PS_true"].shape == (len(z["images"]), 4, 4)
+    assert np.array_equal(z["acceptable"], z["defects"].sum(1) == 0)
     script = Path(__file__).resolve().parents[2] / "scripts" / "tile_readability.py"
     tiles = subprocess.run([sys.executable, str(script), str(out / "read"), "single"], capture_output=True,
                            text=True, timeout=300)
@@ -397,7 +399,7 @@ def test_a_retained_image_is_encoded_once_for_every_recording(monkeypatch):
 
     import cv2
 
-    from learn.closed_loop import recording
+    from learn.closed_loop import retained as recording
 
     image = np.random.default_rng(3).integers(0, 256, (40, 70), dtype=np.uint8)
     want = recording.png(image)
@@ -413,6 +415,59 @@ def test_a_retained_image_is_encoded_once_for_every_recording(monkeypatch):
     del image
     gc.collect()
     assert key not in recording._PNG and id(twin) in recording._PNG
+
+
+def test_a_retained_set_keeps_its_images_as_the_recordings_png_and_loads_back_exactly(tmp_path):
+    """A retained set's images are the recording's PNG bytes, and come back bit for bit.
+
+    Stored in order; np.load opens the file, load_retained decodes the images, equal sets give equal
+    files, and a set whose image is damaged or missing is refused with the file named.
+    """
+    import zipfile
+
+    from learn.closed_loop.loop import LineReading, Retained
+    from learn.closed_loop.retained import png, save_retained
+    from twin.inspector import DEFECTS, Inspection
+
+    rng = np.random.default_rng(5)
+    images = [rng.integers(0, 256, (400, 700), dtype=np.uint8) for _ in range(3)]
+    images[1][:200] = 17  # not every image alike: their order must come back
+    rows = [Retained(0, k, im, np.eye(4) * (k + 1), np.eye(4), 0.1 * k, k == 2, k + 1,
+                     Inspection({d: int(d == "missing" and k == 0) for d in DEFECTS}, ()))
+            for k, im in enumerate(images)]
+    path = tmp_path / "a" / "en06_l0.npz"
+    save_retained(path, LineReading("en06", 0, rows))
+    with zipfile.ZipFile(path) as z:
+        pngs = [i for i in z.infolist() if i.filename.startswith("images/")]
+        assert [i.filename for i in pngs] == ["images/00000.png", "images/00001.png", "images/00002.png"]
+        assert all(i.compress_type == zipfile.ZIP_STORED for i in pngs)
+        assert [z.read(i) for i in pngs] == [png(im) for im in images]  # the recording's bytes
+    with np.load(path) as z:  # a plain npz to numpy: arrays, and the PNGs as bytes
+        assert np.array_equal(z["attempts"], [1, 2, 3]) and z["images/00002.png"] == png(images[2])
+    got = load_retained(path)
+    assert got["images"].dtype == np.uint8 and np.array_equal(got["images"], np.stack(images))
+    assert np.array_equal(got["T_BS"][1], np.eye(4) * 2) and got["accepted"].tolist() == [False, False, True]
+    assert got["acceptable"].tolist() == [False, True, True] and got["defects"].sum() == 1
+    save_retained(tmp_path / "b.npz", LineReading("en06", 0, rows))
+    assert (tmp_path / "b.npz").read_bytes() == path.read_bytes()
+    save_retained(tmp_path / "empty.npz", LineReading("en06", 0, []))
+    assert load_retained(tmp_path / "empty.npz")["images"].shape == (0, 400, 700)
+
+    def rewritten(name, keep):
+        out = tmp_path / name
+        with zipfile.ZipFile(path) as src, zipfile.ZipFile(out, "w") as dst:
+            for i in src.infolist():
+                data = keep(i.filename, src.read(i))
+                if data is not None:
+                    dst.writestr(i, data)
+        return out
+
+    bad = rewritten("bad.npz", lambda n, d: d[:100] if n == "images/00001.png" else d)
+    with pytest.raises(ValueError, match=r"bad\.npz: images/00001\.png: 100 bytes that are not a PNG"):
+        load_retained(bad)
+    short = rewritten("short.npz", lambda n, d: None if n == "images/00002.png" else d)
+    with pytest.raises(ValueError, match=r"short\.npz: 2 images for 3 retained locations"):
+        load_retained(short)
 
 
 def test_lines_read_alike_are_decoded_once_with_the_same_result(en01):

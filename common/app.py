@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -88,7 +89,8 @@ def output_dir(out_dir: str | None) -> Path:
 
 
 def hydra_main(config_name: str, schema: type[T], run: Callable[[T, Path], int | None], module: str,
-               *, out_dir: Callable[[T], str | None] = lambda app: app.out_dir) -> Callable[[], None]:
+               *, out_dir: Callable[[T], str | None] = lambda app: app.out_dir,
+               workers: Callable[[list[str]], int] | None = None) -> Callable[[], None]:
     """The console-script ``main`` of an app: compose ``conf/<config_name>.yaml``, type it, run it.
 
     Args:
@@ -98,6 +100,9 @@ def hydra_main(config_name: str, schema: type[T], run: Callable[[T, Path], int |
             exit status.
         module: the CLI module's ``__name__``; Hydra names the job (its log file) after it.
         out_dir: which config field names the output folder (``None``: Hydra's run directory).
+        workers: the worker processes the command line will ask for (:func:`common.workers.jobs_hint`
+            of ``sys.argv[1:]``), so that their fork server starts importing before Hydra does
+            (:func:`common.workers.prestart`; ≈ 2 s sooner than from ``run``).
     """
     import hydra
 
@@ -113,6 +118,10 @@ def hydra_main(config_name: str, schema: type[T], run: Callable[[T, Path], int |
 
     def main() -> None:
         """Console-script entry point."""
+        if workers is not None:
+            from common.workers import prestart
+
+            prestart(workers(sys.argv[1:]))
         app()
 
     return main

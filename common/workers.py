@@ -10,7 +10,10 @@ in milliseconds instead of importing for ≈ 5 s on every core. The server itsel
 recording stream: rerun is imported by the workers themselves), which is what makes forking it
 safe; its environment pins the BLAS and OpenMP pools of the workers to one thread (each task sets
 torch's and OpenCV's threads itself), so a worker's numbers do not depend on how many cores the
-machine has. The pool of workers is kept for the next call with as many.
+machine has. The pool of workers is kept for the next call with as many. When the app exits, the
+server leaves without the interpreter's clean-up (:mod:`common._forkserver_exit`: ≈ 1 s less that a
+pipe reading the app's output waits for). A console script starts the server before Hydra composes
+its config (:func:`common.app.hydra_main`'s ``workers``, from :func:`jobs_hint` of the command line).
 
 Ctrl-C reaches the whole process group and stops them all; a signal to the parent alone (a
 scheduler's SIGTERM, an out-of-memory kill, ``kill <pid>``) does not: each worker would finish its
@@ -35,20 +38,50 @@ from concurrent.futures import FIRST_COMPLETED, FIRST_EXCEPTION, ProcessPoolExec
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from common._forkserver_exit import MARKER as SERVER_MARKER  # set in the server's environment only
+
 # What the fork server imports before it forks a worker: the third-party libraries whose imports
 # dominate a worker's start (torch 2.1 s, torchvision 1.6 s of which torch._dynamo 1.5 s, trimesh
 # 0.5 s, ...). Not rerun (its import starts threads) and nothing that loads pyarrow (jemalloc's
 # background thread): a process is forked safely only while it has no threads that hold locks.
 PRELOAD = ("numpy", "scipy.fft", "scipy.ndimage", "scipy.spatial.transform", "cv2", "pybullet", "trimesh",
-           "numba", "torch", "torchvision")
+           "numba", "torch", "torchvision", "common._forkserver_exit")  # the last: the server exits at once
 # The thread pools a worker's environment pins to one thread (BLAS, OpenMP, numba's).
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
                "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS", "NUMBA_NUM_THREADS")
+
 
 _watched_parent: int | None = None
 _context = None
 _context_lock = threading.RLock()
 _executors: dict[int, ProcessPoolExecutor] = {}  # kept pools by size (:func:`in_workers`)
+
+
+# Hydra's flags under which a command runs no job in this process (a multirun's jobs run in the
+# launcher's processes) or none at all (help, the config printed, shell completion).
+NO_LOCAL_JOB = frozenset({"-m", "--multirun", "-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info", "-p",
+                          "--package", "-sc", "--shell-completion"})
+
+
+def jobs_hint(argv: list[str], default: int, key: str = "jobs") -> int:
+    """The worker count a command line asks for, read before Hydra composes its config (0: none here).
+
+    The last ``key=N`` override (``+``/``++`` prefixes too) wins, else ``default``; a Hydra flag of
+    :data:`NO_LOCAL_JOB` gives 0. A guess that only says when to :func:`prestart`: a config file or a
+    value that is not an integer can make it wrong, which costs at most an idle fork server (or the
+    start-up it would have saved); the app still calls :func:`prestart` with its composed config.
+    """
+    n = int(default)
+    for arg in argv:
+        if arg in NO_LOCAL_JOB or arg.split("=", 1)[0] in NO_LOCAL_JOB:
+            return 0
+        name, sep, value = arg.partition("=")
+        if sep and name.lstrip("+") == key:
+            try:
+                n = int(value)
+            except ValueError:
+                pass
+    return n
 
 
 def prestart(n_jobs: int) -> None:
@@ -70,8 +103,9 @@ def _fork_server():
 
             ctx = multiprocessing.get_context("forkserver")
             ctx.set_forkserver_preload(list(PRELOAD))
-            saved = {k: os.environ.get(k) for k in THREAD_VARS}
-            os.environ.update(dict.fromkeys(THREAD_VARS, "1"))  # the server's environment, and so its workers'
+            server_env = (*THREAD_VARS, SERVER_MARKER)
+            saved = {k: os.environ.get(k) for k in server_env}
+            os.environ.update(dict.fromkeys(server_env, "1"))  # the server's environment, and so its workers'
             try:
                 forkserver.ensure_running()
             finally:

@@ -205,7 +205,15 @@ def _run(app: PipelineAppConfig, root: Path) -> None:
         print(f"recording: {rrd}")
 
 
-main = hydra_main("pipeline", PipelineAppConfig, _run, __name__)
+def _workers(argv: list[str]) -> int:
+    """The most worker processes a stage of this command line asks for (:func:`common.workers.jobs_hint`)."""
+    from common.workers import jobs_hint
+
+    hints = [jobs_hint(argv, CollectAppConfig.jobs, "collect.jobs"), jobs_hint(argv, ReadAppConfig.jobs, "read.jobs")]
+    return 0 if 0 in hints else max(PlatesAppConfig.jobs, *hints)
+
+
+main = hydra_main("pipeline", PipelineAppConfig, _run, __name__, workers=_workers)
 
 if __name__ == "__main__":
     main()

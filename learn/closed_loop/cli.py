@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from common.app import hydra_main
-from common.workers import prestart
+from common.workers import jobs_hint, prestart
 from learn.closed_loop.config import ReadAppConfig
 
 
@@ -32,7 +32,7 @@ def _run(app: ReadAppConfig, out: Path) -> None:
     print(f"wrote {', '.join(wrote)}")
 
 
-main = hydra_main("read", ReadAppConfig, _run, __name__)
+main = hydra_main("read", ReadAppConfig, _run, __name__, workers=lambda argv: jobs_hint(argv, ReadAppConfig.jobs))
 
 if __name__ == "__main__":
     main()

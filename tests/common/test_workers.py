@@ -104,6 +104,14 @@ def test_in_workers_returns_in_order_in_the_callers_directory_and_environment(tm
     got = in_workers(2, _where_and_threads, [("BRAILLE_TWIN_TEST_KEY",)] * 3)
     assert got == [(str(tmp_path), "here", "1", True)] * 3  # BLAS/OpenMP pools pinned to one thread
     assert os.environ.get("OMP_NUM_THREADS") is None  # this process's environment is left as it was
+    # the fork server alone carries the marker of common._forkserver_exit: not this process, not a task
+    from multiprocessing import forkserver
+
+    from common._forkserver_exit import MARKER
+
+    server = Path(f"/proc/{forkserver._forkserver._forkserver_pid}/environ").read_bytes().split(b"\0")
+    assert f"{MARKER}=1".encode() in server and MARKER not in os.environ
+    assert in_workers(2, _where_and_threads, [(MARKER,)] * 2) == [(str(tmp_path), None, "1", True)] * 2
     seen = []
     got = in_workers(2, _write_pid_and_sleep, [(str(tmp_path / f"p{k}"), 0.0) for k in range(3)],
                      on_result=lambda k, pid: seen.append((k, pid)))
@@ -175,3 +183,31 @@ def test_in_workers_runs_inside_a_loky_worker_and_the_process_exits(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     want = [[int((tmp_path / f"j{j}-{k}").read_text()) for k in range(2)] for j in range(2)]
     assert proc.stdout.strip() == str(want)
+
+
+def test_the_fork_server_leaves_without_the_interpreters_clean_up_and_nothing_else_does():
+    """common._forkserver_exit: with the server's marker a process exits (0) before its earlier exit handlers.
+
+    Without the marker they run as usual.
+    """
+    from common._forkserver_exit import MARKER
+
+    script = "import atexit\natexit.register(print, 'clean-up')\nimport common._forkserver_exit\nprint('done')"
+    for marker, want in (("1", "done\n"), (None, "done\nclean-up\n")):
+        env = {k: v for k, v in os.environ.items() if k != MARKER} | ({MARKER: marker} if marker else {})
+        proc = subprocess.run([sys.executable, "-c", script], env=env, cwd=ROOT, capture_output=True, text=True,
+                              timeout=60)
+        assert proc.returncode == 0 and proc.stdout == want, proc.stderr[-500:]
+
+
+def test_jobs_hint_reads_the_worker_count_from_a_command_line_before_hydra_does():
+    from common.workers import jobs_hint
+    from learn.pipeline import _workers
+
+    assert jobs_hint([], 2) == 2 and jobs_hint(["jobs=1"], 2) == 1 and jobs_hint(["++jobs=3", "seed=1"], 2) == 3
+    assert jobs_hint(["jobs=1", "jobs=4"], 2) == 4  # the last override wins, as in Hydra
+    assert jobs_hint(["jobs=${oc.env:N}"], 2) == 2 and jobs_hint(["read.jobs=1"], 2) == 2  # not ours to read
+    for flag in (["-m", "seed=1,2"], ["--multirun"], ["--cfg", "job"], ["--cfg=job"], ["--help"], ["-c", "all"]):
+        assert jobs_hint([*flag, "jobs=2"], 2) == 0, flag  # no job runs in this process
+    assert _workers([]) == 2 and _workers(["read.jobs=6"]) == 6 and _workers(["collect.jobs=3", "read.jobs=1"]) == 3
+    assert _workers(["-m", "read.seed=0,1"]) == 0

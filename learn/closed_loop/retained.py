@@ -80,16 +80,23 @@ def load_retained(path: Path) -> dict[str, np.ndarray]:
     """A retained set's arrays (:func:`save_retained`), with ``images`` ``(N, 400, 700)`` uint8 decoded.
 
     Raises:
-        ValueError: naming the file, for a set whose images and rows disagree or whose image is no PNG.
+        ValueError: naming the file, for one that is not a retained set (not a zip archive, no ``q_hat``),
+            a set whose images and rows disagree, or one whose image is no PNG.
     """
     path = Path(path)
-    with np.load(path, allow_pickle=False) as z:
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{path}: not a retained set ({type(exc).__name__}: {exc})") from None
+    with z:
         names = [f for f in z.files if not f.startswith("images/")]
         out = {f: z[f] for f in names}
         pngs = sorted(f for f in z.files if f.startswith("images/"))
         if "images" not in out:
             out["images"] = (np.stack([decode(z[f], f"{path}: {f}") for f in pngs]) if pngs
                              else np.zeros((0, *IMAGE_SHAPE), np.uint8))
+    if "q_hat" not in out:
+        raise ValueError(f"{path}: not a retained set (no q_hat array; it holds {sorted(out)})")
     if len(out["images"]) != len(out["q_hat"]):
         raise ValueError(f"{path}: {len(out['images'])} images for {len(out['q_hat'])} retained locations "
                          "(a partial or corrupted retained set)")

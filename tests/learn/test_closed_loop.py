@@ -468,6 +468,13 @@ def test_a_retained_set_keeps_its_images_as_the_recordings_png_and_loads_back_ex
     short = rewritten("short.npz", lambda n, d: None if n == "images/00002.png" else d)
     with pytest.raises(ValueError, match=r"short\.npz: 2 images for 3 retained locations"):
         load_retained(short)
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(path.read_bytes()[:5000])  # a truncated file (a copy cut short)
+    with pytest.raises(ValueError, match=r"cut\.npz: not a retained set"):
+        load_retained(cut)
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(ValueError, match=r"other\.npz: not a retained set \(no q_hat"):
+        load_retained(tmp_path / "other.npz")
 
 
 def test_lines_read_alike_are_decoded_once_with_the_same_result(en01):

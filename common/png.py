@@ -29,15 +29,20 @@ def encode(image: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
+def try_decode(data: bytes | None) -> np.ndarray | None:
+    """The image of PNG (or other OpenCV-readable) bytes, as stored (grey stays 2-D); None if they are none."""
+    import cv2
+
+    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+
+
 def decode(data: bytes, what: str = "PNG") -> np.ndarray:
     """The image of PNG bytes, as stored (uint8; grey stays 2-D).
 
     Raises:
         ValueError: naming ``what`` when the bytes are not an image.
     """
-    import cv2
-
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+    img = try_decode(data)
     if img is None:
         raise ValueError(f"{what}: {len(data)} bytes that are not a PNG image")
     return img

@@ -73,7 +73,7 @@ def jobs_hint(argv: list[str], default: int, key: str = "jobs") -> int:
     """
     n = int(default)
     for arg in argv:
-        if arg in NO_LOCAL_JOB or arg.split("=", 1)[0] in NO_LOCAL_JOB:
+        if arg.split("=", 1)[0] in NO_LOCAL_JOB:  # a flag, or its --flag=value form
             return 0
         name, sep, value = arg.partition("=")
         if sep and name.lstrip("+") == key:

@@ -57,6 +57,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from common.io import atomic_write_bytes, atomic_write_json, public_mode, sha256, verify_checksums
+from common.png import try_decode
 from plates.io import plate_from_dict
 from plates.window import DEFAULT_REGION_MM
 from twin.contact import ContactConfig, ideal_T_PS_at
@@ -135,13 +136,9 @@ def encode_png(image: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
-def _imdecode(data: bytes | None) -> np.ndarray | None:
-    return cv2.imdecode(np.frombuffer(data or b"", np.uint8), cv2.IMREAD_UNCHANGED)
-
-
 def decode_png(data: bytes) -> np.ndarray:
     """The uint8 ``(H, W)`` image from PNG bytes."""
-    img = _imdecode(data)
+    img = try_decode(data)
     if img is None:
         raise DatasetError("an observation.image holds bytes that are not a PNG image")
     return img
@@ -159,7 +156,7 @@ def decode_images(table: pa.Table, file: str, shape: tuple[int, int] | None = (4
     cells = table.column("observation.image").to_pylist()
     where = zip(*(table.column(n).to_pylist() for n in ("index", "episode_index", "frame_index")), strict=True)
     with ThreadPoolExecutor(max_workers=min(DECODE_THREADS, os.cpu_count() or 1)) as pool:
-        images = list(pool.map(_imdecode, (cell["bytes"] for cell in cells)))
+        images = list(pool.map(try_decode, (cell["bytes"] for cell in cells)))
     for img, cell, (row, ep, fr) in zip(images, cells, where, strict=True):
         if img is None:
             raise DatasetError(f"{file} row {row} (episode {ep}, frame {fr}): observation.image does not decode "

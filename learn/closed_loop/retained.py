@@ -23,8 +23,8 @@ from common.io import atomic_write_bytes
 from common.png import decode, encode
 from learn.closed_loop.loop import LineReading
 from twin.inspector import DEFECTS
+from twin.sensor import IMAGE_H, IMAGE_W
 
-IMAGE_SHAPE = (400, 700)  # the sensor's (H, W): the shape of an empty set's images
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _PNG: dict[int, tuple[weakref.ref, bytes]] = {}  # id of a live image → (a weak reference to it, its PNG)
 
@@ -94,7 +94,7 @@ def load_retained(path: Path) -> dict[str, np.ndarray]:
         pngs = sorted(f for f in z.files if f.startswith("images/"))
         if "images" not in out:
             out["images"] = (np.stack([decode(z[f], f"{path}: {f}") for f in pngs]) if pngs
-                             else np.zeros((0, *IMAGE_SHAPE), np.uint8))
+                             else np.zeros((0, IMAGE_H, IMAGE_W), np.uint8))
     if "q_hat" not in out:
         raise ValueError(f"{path}: not a retained set (no q_hat array; it holds {sorted(out)})")
     if len(out["images"]) != len(out["q_hat"]):

@@ -33,7 +33,8 @@ presses each such press once for every reader in the world (and the policy judge
 **Lockstep.** Algorithm 1 for a line is written once, as a generator (:func:`line_reader`) that
 presses and then *yields* the press to be judged, receiving ``(q̂, Δû)`` back. :func:`read_line`
 drives one line; :func:`read_lines` drives many lines (of many plates and strategies) in lockstep,
-judging each round's pending presses with one batched policy call. A line's state between its steps
+judging each round's pending presses with one batched policy call (whole batches; a line whose press
+is left over waits a round for the others' next presses). A line's state between its steps
 is its own (the disturbance stream inside the generator; the corrections inherited), so a line's
 presses do not depend on which lines are read beside it. The policy evaluates images in fixed-size,
 zero-padded batches (:meth:`learn.closed_loop.policy.Policy.batch`), whose per-image result does not
@@ -274,9 +275,13 @@ class LineJob:
 def read_lines(jobs: Sequence[LineJob], cfg: ReadConfig, on_done=None) -> dict[int, Presses]:
     """Read every job's line in lockstep; fills ``job.reading``; returns each world's :class:`Presses`.
 
-    Each round advances every unfinished line by one press; the round's presses are then judged,
-    grouped by strategy class and policy (:func:`learn.closed_loop.strategies.judge`), so a policy
-    sees one batch per round, and a press that several lines share (:class:`Presses`) once.
+    Each round advances every line that has its answer by one press; the pending presses are then
+    judged, grouped by strategy class and policy (:func:`learn.closed_loop.strategies.judge`), so a
+    policy sees one batch per round, and a press that several lines share (:class:`Presses`) once.
+    A policy with a fixed evaluation batch (``batch_size``) is given whole batches only, oldest
+    presses first, while other lines can go on meanwhile: what is left over waits for the next
+    round's presses instead of being padded with blank images (only a round in which nothing else
+    could move judges a partial batch). A line only waits; what it presses does not change.
     ``on_done(job)`` is called as each line finishes. The result is keyed by ``id(world)``.
     """
     presses: dict[int, Presses] = {}
@@ -286,40 +291,54 @@ def read_lines(jobs: Sequence[LineJob], cfg: ReadConfig, on_done=None) -> dict[i
         press, finish[i] = shared.reader(job.robot_seed)
         gens[i] = line_reader(job.world, job.plate, job.line, job.strategy, cfg, job.disturbance_rng, press)
         answers[i] = None  # send(None) starts a generator
+    pending: dict[int, Query] = {}  # the lines waiting for their press's judgment, the longest waiting first
     while gens:
-        queries: dict[int, Query] = {}
         for i, gen in list(gens.items()):
-            job = jobs[i]
+            if i not in answers:
+                continue
             try:
-                queries[i] = gen.send(answers[i])
+                pending[i] = gen.send(answers.pop(i))
             except StopIteration as stop:
-                job.reading = stop.value
+                jobs[i].reading = stop.value
                 del gens[i]
                 finish[i]()
                 if on_done is not None:
-                    on_done(job)
-        answers = {}
+                    on_done(jobs[i])
         groups: dict[tuple, list[int]] = {}
-        for i in queries:
+        for i in pending:
             groups.setdefault(jobs[i].strategy.batch_key(), []).append(i)
+        todo: dict[tuple, tuple[list[int], dict[int, int], int]] = {}
         for key, idx in groups.items():
             first: dict[int, int] = {}  # a shared press is judged once, in this round or an earlier one
             for i in idx:
-                got = presses[id(jobs[i].world)].judgment(queries[i].press, key)
+                got = presses[id(jobs[i].world)].judgment(pending[i].press, key)
                 if got is not None:
                     answers[i] = got
                 else:
-                    first.setdefault(id(queries[i].press), i)
+                    first.setdefault(id(pending[i].press), i)
             unique = list(first.values())
+            todo[key] = (idx, first, _whole_batches(jobs[unique[0]].strategy, len(unique)) if unique else 0)
+        if not answers and not any(n for _, _, n in todo.values()):  # nothing else moves: partial batches
+            todo = {key: (idx, first, len(first)) for key, (idx, first, _) in todo.items()}
+        for key, (idx, first, n) in todo.items():
+            unique = list(first.values())[:n]
             if unique:
-                for i, a in zip(unique, judge(jobs[unique[0]].strategy, [queries[i] for i in unique]), strict=True):
+                for i, a in zip(unique, judge(jobs[unique[0]].strategy, [pending[i] for i in unique]), strict=True):
                     answers[i] = a
-                    presses[id(jobs[i].world)].remember(queries[i].press, key, a)
+                    presses[id(jobs[i].world)].remember(pending[i].press, key, a)
             for i in idx:
-                if i not in answers:
-                    q_hat, du = answers[first[id(queries[i].press)]]
+                if i not in answers and first[id(pending[i].press)] in answers:
+                    q_hat, du = answers[first[id(pending[i].press)]]
                     answers[i] = (q_hat, du.copy())
+        for i in answers:
+            pending.pop(i, None)
     return presses
+
+
+def _whole_batches(strategy: Strategy, n: int) -> int:
+    """How many of ``n`` presses to give ``strategy``'s judge now: whole batches of a fixed-batch policy, else all."""
+    size = getattr(strategy.policy, "batch_size", None) if strategy.judged_by_policy else None
+    return n if not size or size <= 1 else n - n % int(size)
 
 
 def estimated_T_PS(world: TwinWorld, T_BS_measured: np.ndarray) -> np.ndarray:

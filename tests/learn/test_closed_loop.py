@@ -317,9 +317,9 @@ def test_a_shared_press_is_judged_once_even_when_its_readers_are_rounds_apart(en
 
     plate, hm = en01
     policy = Policy(checkpoint.load(_random_checkpoint(tmp_path / "p.pt")), batch_size=4)
-    seen = []  # the images the policy is given
+    seen, sizes = [], []  # the images the policy is given, and how many at a time
     batch = policy.batch
-    policy.batch = lambda images: (seen.extend(images), batch(images))[1]
+    policy.batch = lambda images: (seen.extend(images), sizes.append(len(images)), batch(images))[2]
     cfg = ReadConfig(t_max=3)
     with TwinWorld(perturbation=PerturbationConfig(), rng=np.random.default_rng(0)) as w:
         w.place_plate(plate, hm)
@@ -331,6 +331,31 @@ def test_a_shared_press_is_judged_once_even_when_its_readers_are_rounds_apart(en
     n = len(single)
     assert n >= 9 and shared.asked == 4 * n and shared.pressed == 3 * n  # its first presses are single's
     assert len(seen) == shared.judged == shared.pressed  # each press's image judged once, none again
+
+
+def test_a_fixed_batch_policy_is_given_whole_batches_while_other_lines_can_move(en01, tmp_path):
+    """Left-over presses wait a round for others instead of being padded; a partial batch only when all wait."""
+    from learn import checkpoint
+    from learn.closed_loop.loop import LineJob, read_lines
+    from learn.closed_loop.policy import Policy
+
+    plate, hm = en01
+    policy = Policy(checkpoint.load(_random_checkpoint(tmp_path / "p.pt")), batch_size=4)
+    sizes = []
+    batch = policy.batch
+    policy.batch = lambda images: (sizes.append(len(images)), batch(images))[1]
+    pert = PerturbationConfig(press=PressPerturbationConfig(depth_mm=0.1, roll_deg=0.3, pitch_deg=0.3, x_mm=0.3,
+                                                            y_mm=0.3))
+    with TwinWorld(perturbation=pert, rng=np.random.default_rng(0)) as w:
+        w.place_plate(plate, hm)
+        jobs = [LineJob(w, plate, j, make_strategy(s, policy), (j, 11), np.random.default_rng([j, 13]))
+                for s in ("retry", "full", "position") for j in (0, 1, 2)]
+        shared = read_lines(jobs, ReadConfig(t_max=2))[id(w)]
+    assert sum(sizes) == shared.judged >= 100  # each press judged once
+    partial = [n for n in sizes if n % 4]
+    # the first round (the three lines' shared first presses) and the last ones, as lines run out, are partial;
+    # every other round's left-overs waited (a loop that pads each round's last batch: 24 partial calls here)
+    assert sizes[0] == 3 and 1 <= len(partial) <= 4 < len(sizes) - len(partial)
 
 
 @pytest.mark.slow

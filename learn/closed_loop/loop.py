@@ -277,7 +277,7 @@ def read_lines(jobs: Sequence[LineJob], cfg: ReadConfig, on_done=None) -> dict[i
 
     Each round advances every line that has its answer by one press; the pending presses are then
     judged, grouped by strategy class and policy (:func:`learn.closed_loop.strategies.judge`), so a
-    policy sees one batch per round, and a press that several lines share (:class:`Presses`) once.
+    policy gets one call per round, and a press that several lines share (:class:`Presses`) once.
     A policy with a fixed evaluation batch (``batch_size``) is given whole batches only, oldest
     presses first, while other lines can go on meanwhile: what is left over waits for the next
     round's presses instead of being padded with blank images (only a round in which nothing else

@@ -307,7 +307,7 @@ def read_lines(jobs: Sequence[LineJob], cfg: ReadConfig, on_done=None) -> dict[i
         groups: dict[tuple, list[int]] = {}
         for i in pending:
             groups.setdefault(jobs[i].strategy.batch_key(), []).append(i)
-        todo: dict[tuple, tuple[list[int], dict[int, int], int]] = {}
+        todo: dict[tuple, tuple[list[int], dict[int, int], list[int], int]] = {}
         for key, idx in groups.items():
             first: dict[int, int] = {}  # a shared press is judged once, in this round or an earlier one
             for i in idx:
@@ -317,11 +317,11 @@ def read_lines(jobs: Sequence[LineJob], cfg: ReadConfig, on_done=None) -> dict[i
                 else:
                     first.setdefault(id(pending[i].press), i)
             unique = list(first.values())
-            todo[key] = (idx, first, _whole_batches(jobs[unique[0]].strategy, len(unique)) if unique else 0)
-        if not answers and not any(n for _, _, n in todo.values()):  # nothing else moves: partial batches
-            todo = {key: (idx, first, len(first)) for key, (idx, first, _) in todo.items()}
-        for key, (idx, first, n) in todo.items():
-            unique = list(first.values())[:n]
+            todo[key] = (idx, first, unique, _whole_batches(jobs[unique[0]].strategy, len(unique)) if unique else 0)
+        if not answers and not any(n for *_, n in todo.values()):  # nothing else moves: partial batches
+            todo = {key: (idx, first, unique, len(unique)) for key, (idx, first, unique, _) in todo.items()}
+        for key, (idx, first, unique, n) in todo.items():
+            unique = unique[:n]
             if unique:
                 for i, a in zip(unique, judge(jobs[unique[0]].strategy, [pending[i] for i in unique]), strict=True):
                     answers[i] = a

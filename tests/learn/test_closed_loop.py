@@ -317,9 +317,9 @@ def test_a_shared_press_is_judged_once_even_when_its_readers_are_rounds_apart(en
 
     plate, hm = en01
     policy = Policy(checkpoint.load(_random_checkpoint(tmp_path / "p.pt")), batch_size=4)
-    seen, sizes = [], []  # the images the policy is given, and how many at a time
+    seen = []  # the images the policy is given
     batch = policy.batch
-    policy.batch = lambda images: (seen.extend(images), sizes.append(len(images)), batch(images))[2]
+    policy.batch = lambda images: (seen.extend(images), batch(images))[1]
     cfg = ReadConfig(t_max=3)
     with TwinWorld(perturbation=PerturbationConfig(), rng=np.random.default_rng(0)) as w:
         w.place_plate(plate, hm)

@@ -10,10 +10,12 @@ in milliseconds instead of importing for ≈ 5 s on every core. The server itsel
 recording stream: rerun is imported by the workers themselves), which is what makes forking it
 safe; its environment pins the BLAS and OpenMP pools of the workers to one thread (each task sets
 torch's and OpenCV's threads itself), so a worker's numbers do not depend on how many cores the
-machine has. The pool of workers is kept for the next call with as many. When the app exits, the
-server leaves without the interpreter's clean-up (:mod:`common._forkserver_exit`: ≈ 1 s less that a
-pipe reading the app's output waits for). A console script starts the server before Hydra composes
-its config (:func:`common.app.hydra_main`'s ``workers``, from :func:`jobs_hint` of the command line).
+machine has. The pool of workers is kept for the next call with as many. The server freezes its
+imports' objects for the garbage collector before it forks (:mod:`common._forkserver_exit`), so that a
+worker's collections do not walk them; and when the app exits, it leaves without the interpreter's
+clean-up (the same module: ≈ 1 s less that a pipe reading the app's output waits for). A console
+script starts the server before Hydra composes its config (:func:`common.app.hydra_main`'s
+``workers``, from :func:`jobs_hint` of the command line).
 
 Ctrl-C reaches the whole process group and stops them all; a signal to the parent alone (a
 scheduler's SIGTERM, an out-of-memory kill, ``kill <pid>``) does not: each worker would finish its
@@ -45,7 +47,7 @@ from common._forkserver_exit import MARKER as SERVER_MARKER  # set in the server
 # 0.5 s, ...). Not rerun (its import starts threads) and nothing that loads pyarrow (jemalloc's
 # background thread): a process is forked safely only while it has no threads that hold locks.
 PRELOAD = ("numpy", "scipy.fft", "scipy.ndimage", "scipy.spatial.transform", "cv2", "pybullet", "trimesh",
-           "numba", "torch", "torchvision", "common._forkserver_exit")  # the last: the server exits at once
+           "numba", "torch", "torchvision", "common._forkserver_exit")  # the last: freezes them, and exits at once
 # The thread pools a worker's environment pins to one thread (BLAS, OpenMP, numba's).
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
                "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS", "NUMBA_NUM_THREADS")

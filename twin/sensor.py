@@ -168,14 +168,17 @@ class TactileFrame:
         noise_window: ``(bank, row, col)`` of the camera-noise window used (to re-render the frame).
         pressure_mpa: the contact pressure on the contact grid (``(H/8, W/8)`` cells of
             ``contact_cell_mm`` = (rows, columns) mm; cell (i, j) covers image rows 8i…8i+7, columns 8j…8j+7).
+
+    A rendered frame has every map. A press the closed loop keeps (``learn.closed_loop.loop.Presses``)
+    holds its image alone: ``depth_mm``, ``raw_gray`` and ``penetration_tiles`` are ``None`` there.
     """
 
-    depth_mm: np.ndarray
+    depth_mm: np.ndarray | None
     raw_rgb: np.ndarray | None
-    raw_gray: np.ndarray
+    raw_gray: np.ndarray | None
     image: np.ndarray
     force_n: float
-    penetration_tiles: tuple[np.ndarray, np.ndarray, tuple[int, int]]
+    penetration_tiles: tuple[np.ndarray, np.ndarray, tuple[int, int]] | None
     noise_window: tuple[int, int, int] = (0, 0, 0)
     pressure_mpa: np.ndarray | None = None
     contact_cell_mm: tuple[float, float] = (0.3, 0.28)
@@ -183,6 +186,8 @@ class TactileFrame:
     @property
     def penetration_mm(self) -> np.ndarray:
         """``(H, W)`` float32 rigid penetration δ (mm) before spreading."""
+        if self.penetration_tiles is None:
+            raise ValueError("this frame keeps its image alone (a closed-loop press): no penetration map")
         origins, values, shape = self.penetration_tiles
         out = np.empty(shape, np.float32)
         _kernels.put_tiles(origins, values, out)

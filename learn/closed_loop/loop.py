@@ -45,7 +45,7 @@ retained sets bit for bit (tested).
 from __future__ import annotations
 
 from collections.abc import Callable, Generator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -119,6 +119,18 @@ Answer = tuple[float, np.ndarray]  # (q̂, Δû (6,) mm/deg)
 PressFn = Callable[[int, int, np.ndarray], PressResult]  # (location k, attempt t, command u) → the press
 
 
+def _kept(res: PressResult) -> PressResult:
+    """A press as the loop keeps it: its frame's image without the maps it was rendered from.
+
+    The readers, the inspector and the retained sets look at the image and the poses alone; the gel's
+    depth, the raw grey image and the penetration's tiles (≈ 1.5 MB of the 1.8 MB a frame holds) are
+    let go at once (``None``) instead of staying with the press for as long as its line's slowest
+    reader needs it (≈ 0.5 GB a worker at the reading's peak).
+    """
+    f = res.frame
+    return replace(res, frame=replace(f, depth_mm=None, raw_gray=None, penetration_tiles=None))
+
+
 class Presses:
     """The closed loop's presses in one world: each a function of (line stream, k, t, command), pressed once.
 
@@ -180,7 +192,7 @@ class Presses:
                 self.world.rng = np.random.default_rng([*stream, k, t])
                 self.world.reset_robot()
                 try:
-                    kept[key] = self.world.press(u)
+                    kept[key] = _kept(self.world.press(u))
                     self._verdicts[id(kept[key])] = {}
                 except (UnsafeContactError, IKError) as err:
                     kept[key] = err

@@ -95,6 +95,12 @@ def _where_and_threads(key: str) -> tuple:
     return os.getcwd(), os.environ.get(key), os.environ.get("OMP_NUM_THREADS"), "numpy" in sys.modules
 
 
+def _frozen() -> int:
+    import gc
+
+    return gc.get_freeze_count()
+
+
 def test_in_workers_returns_in_order_in_the_callers_directory_and_environment(tmp_path, monkeypatch):
     from common.workers import in_workers
 
@@ -112,6 +118,11 @@ def test_in_workers_returns_in_order_in_the_callers_directory_and_environment(tm
     server = Path(f"/proc/{forkserver._forkserver._forkserver_pid}/environ").read_bytes().split(b"\0")
     assert f"{MARKER}=1".encode() in server and MARKER not in os.environ
     assert in_workers(2, _where_and_threads, [(MARKER,)] * 2) == [(str(tmp_path), None, "1", True)] * 2
+    # a worker's collections skip what the server imported: its objects are frozen (torch alone makes
+    # ≈ 100,000), this process's are not
+    import gc
+
+    assert all(n > 100_000 for n in in_workers(2, _frozen, [()] * 2)) and gc.get_freeze_count() == 0
     seen = []
     got = in_workers(2, _write_pid_and_sleep, [(str(tmp_path / f"p{k}"), 0.0) for k in range(3)],
                      on_result=lambda k, pid: seen.append((k, pid)))
@@ -186,14 +197,15 @@ def test_in_workers_runs_inside_a_loky_worker_and_the_process_exits(tmp_path):
 
 
 def test_the_fork_server_leaves_without_the_interpreters_clean_up_and_nothing_else_does():
-    """common._forkserver_exit: with the server's marker a process exits (0) before its earlier exit handlers.
+    """common._forkserver_exit: with the server's marker a process freezes its objects and exits (0) first.
 
-    Without the marker they run as usual.
+    Frozen for the garbage collector, and out before its earlier exit handlers; without the marker neither.
     """
     from common._forkserver_exit import MARKER
 
-    script = "import atexit\natexit.register(print, 'clean-up')\nimport common._forkserver_exit\nprint('done')"
-    for marker, want in (("1", "done\n"), (None, "done\nclean-up\n")):
+    script = ("import atexit, gc\natexit.register(print, 'clean-up')\nimport common._forkserver_exit\n"
+              "print('done', gc.get_freeze_count() > 0)")
+    for marker, want in (("1", "done True\n"), (None, "done False\nclean-up\n")):
         env = {k: v for k, v in os.environ.items() if k != MARKER} | ({MARKER: marker} if marker else {})
         proc = subprocess.run([sys.executable, "-c", script], env=env, cwd=ROOT, capture_output=True, text=True,
                               timeout=60)

@@ -333,6 +333,33 @@ def test_a_shared_press_is_judged_once_even_when_its_readers_are_rounds_apart(en
     assert len(seen) == shared.judged == shared.pressed  # each press's image judged once, none again
 
 
+def test_a_kept_press_is_the_press_with_its_image_alone(en01):
+    """The loop keeps a press's image and poses, the same as the world's press, and lets its maps go."""
+    from learn.closed_loop.loop import Presses
+    from twin.contact import ideal_T_PS
+    from twin.kinematics import matrix_to_pose
+
+    plate, hm = en01
+    with TwinWorld(perturbation=PerturbationConfig(), rng=np.random.default_rng(0)) as w:
+        w.place_plate(plate, hm)
+        u = matrix_to_pose(w.T_BP_nominal @ ideal_T_PS(plate, 0, 2, w.contact, w.window))
+        presses = Presses(w)
+        press, _done = presses.reader((0, 11))
+        kept = press(2, 0, u)
+        w.rng = np.random.default_rng([0, 11, 2, 0])  # the stream a kept press of (0, 11) at k = 2, t = 0 uses
+        w.reset_robot()
+        made = w.press(u)
+    assert made.frame.depth_mm.shape == made.frame.raw_gray.shape == made.frame.image.shape == (400, 700)
+    assert made.frame.image.max() > 0 and made.frame.force_n > 0  # a real contact
+    assert np.array_equal(kept.frame.image, made.frame.image) and kept.frame.force_n == made.frame.force_n
+    for a, b in ((kept.T_PS_true, made.T_PS_true), (kept.T_BS_measured, made.T_BS_measured)):
+        assert np.array_equal(a, b)
+    assert kept.frame.depth_mm is None and kept.frame.raw_gray is None and kept.frame.penetration_tiles is None
+    with pytest.raises(ValueError, match="image alone"):
+        _ = kept.frame.penetration_mm
+    assert press(2, 0, u) is kept and presses.pressed == 1  # asked again: the kept press, not a new one
+
+
 def test_a_fixed_batch_policy_is_given_whole_batches_while_other_lines_can_move(en01, tmp_path):
     """Left-over presses wait a round for others instead of being padded; a partial batch only when all wait."""
     from learn import checkpoint

@@ -71,7 +71,11 @@ class Strategy:
         return t_max
 
     def assess(self, world: TwinWorld, press: PressResult, loc: Location) -> tuple[float, np.ndarray]:
-        """``(q̂, Δû)`` of a press: the policy on its tactile image (and its location, where the policy takes it)."""
+        """``(q̂, Δû)`` of a press: the policy on its tactile image (and its location, where the policy takes it).
+
+        ``press`` is the press as the loop keeps it: its image, poses and force, not the frame's maps
+        (``press.frame.depth_mm`` and the like are ``None``: :func:`learn.closed_loop.loop._kept`).
+        """
         return policy_answers(self.policy, [press.frame.image], [loc])[0]
 
     def step(self, du: np.ndarray) -> np.ndarray:

@@ -25,13 +25,8 @@ def public_mode(directory: bool = False) -> int:
     return (0o777 if directory else 0o666) & ~mask
 
 
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp)`` on a temporary path beside ``path``, fsync it, then rename it onto ``path``.
-
-    Args:
-        path: the final file.
-        write: writes the whole content to the path it is given (e.g. ``lambda p: torch.save(obj, p)``).
-    """
+def _written_beside(path: Path, write: Callable[[Path], None], place: Callable[[Path, Path], None]) -> None:
+    """Call ``write(tmp)`` on a temporary path beside ``path``, fsync it, then ``place(tmp, path)``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -41,10 +36,40 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.chmod(tmp, public_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        place(Path(tmp), path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)  # gone already where ``place`` renamed it
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Call ``write(tmp)`` on a temporary path beside ``path``, fsync it, then rename it onto ``path``.
+
+    Args:
+        path: the final file.
+        write: writes the whole content to the path it is given (e.g. ``lambda p: torch.save(obj, p)``).
+    """
+    _written_beside(path, write, os.replace)
+
+
+def create_exclusive_json(path: Path, obj, sort_keys: bool = True) -> bool:
+    """Write ``obj`` as JSON to ``path`` only if ``path`` does not exist: ``False`` (nothing written) if it does.
+
+    Written and synced under a temporary name, then hard-linked to ``path`` (which fails where ``path``
+    exists): a reader never sees part of the file, and of two processes creating it at once exactly one
+    succeeds.
+    """
+    created = []
+
+    def link(tmp: Path, final: Path) -> None:
+        try:
+            os.link(tmp, final)
+            created.append(True)
+        except FileExistsError:
+            pass
+
+    text = json.dumps(obj, indent=1, sort_keys=sort_keys, ensure_ascii=False) + "\n"
+    _written_beside(path, lambda p: p.write_bytes(text.encode("utf-8")), link)
+    return bool(created)
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

@@ -33,11 +33,12 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from common.io import atomic_write_json
+from common.io import atomic_write_json, create_exclusive_json
 
 STAMP = "run_config.json"
 KEEP = {".hydra", STAMP}  # Hydra's own records of the run that writes here
 STAMP_WAIT_TRIES, STAMP_WAIT_S = 50, 0.1  # how long check() waits for a record another process is writing
+CLAIM_TRIES = 5  # claim(): check, then create, again while other processes' records keep appearing
 ALWAYS_EXCLUDED = ("out_dir", "progress", "overwrite")
 
 
@@ -146,6 +147,8 @@ def check(folder: Path, stage: str, config: dict) -> bool | None:
             raise RunMismatchError(f"out_dir={folder} holds {what}. To keep it, write elsewhere (out_dir=...); "
                                    "to replace it, overwrite=true")
         if not _contents(folder):
+            if read_stamp(folder) is not None:  # renamed in since the read above, its temporary file gone with it
+                continue
             return None
         if not in_flight and attempt >= 1:
             break  # outputs, and no record on its way: not a run in progress
@@ -160,15 +163,28 @@ def claim(folder: Path, stage: str, config: dict, overwrite: bool = False) -> bo
 
     With ``overwrite`` a folder holding anything else is emptied first. The record is written before
     the stage writes anything, so a killed run is recognised when it is resumed.
+
+    Two processes that find the folder empty at once cannot both make it theirs: the record is created
+    whole and only where none exists (:func:`common.io.create_exclusive_json`), so the slower one finds
+    the faster one's record and resumes it (same config) or is refused (another config), as if it had
+    started later.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    try:
-        if check(folder, stage, config):
-            return True
-    except RunMismatchError:
-        if not overwrite:
-            raise
-        clear(folder)
-    atomic_write_json(folder / STAMP, {"stage": stage, "hash": config_hash(config), "config": config})
-    return False
+    record = {"stage": stage, "hash": config_hash(config), "config": config}
+    for _ in range(CLAIM_TRIES):
+        try:
+            if check(folder, stage, config):
+                return True
+        except RunMismatchError:
+            if not overwrite:
+                raise
+            clear(folder)
+            overwrite = False  # emptied once; a record another process makes from now on is judged as above
+        if create_exclusive_json(folder / STAMP, record):
+            return False
+        if (folder / STAMP).exists() and read_stamp(folder) is None:  # a damaged record (ours are never partial)
+            atomic_write_json(folder / STAMP, record)  # with nothing beside it: replaced, as a new run
+            return False
+    raise RunMismatchError(f"out_dir={folder}: its run record kept changing while it was claimed "
+                           f"({CLAIM_TRIES} tries); another process is writing there. Write elsewhere (out_dir=...)")

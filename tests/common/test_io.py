@@ -1,7 +1,8 @@
+import json
 import os
 import stat
 
-from common.io import atomic_write_json, public_mode, verify_checksums
+from common.io import atomic_write_json, create_exclusive_json, public_mode, verify_checksums
 
 
 def test_atomic_files_get_the_ordinary_mode_under_the_umask(tmp_path):
@@ -31,3 +32,15 @@ def test_verify_checksums_names_missing_and_changed_files(tmp_path):
     assert verify_checksums(tmp_path, sums, label="x: ") == ["x: b: missing"]
     (tmp_path / "a").write_bytes(b"2")
     assert verify_checksums(tmp_path, {"a": sums["a"]}) == ["a: checksum mismatch (corrupted or partially written)"]
+
+
+def test_an_exclusive_file_is_created_once_and_whole(tmp_path):
+    old = os.umask(0o022)
+    try:
+        assert create_exclusive_json(tmp_path / "r.json", {"who": "first"}) is True
+        assert stat.S_IMODE((tmp_path / "r.json").stat().st_mode) == 0o644
+    finally:
+        os.umask(old)
+    assert create_exclusive_json(tmp_path / "r.json", {"who": "second"}) is False  # there already: left as it was
+    assert json.loads((tmp_path / "r.json").read_text()) == {"who": "first"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]  # no temporary file left either way

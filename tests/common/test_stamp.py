@@ -28,6 +28,60 @@ def test_a_record_being_written_by_another_shard_is_waited_for(tmp_path):
         t.join()
 
 
+def test_a_record_renamed_in_between_reading_and_looking_is_found(tmp_path, monkeypatch):
+    """The other shard's rename lands after this one read "no record" and before it looks at the folder."""
+    import common.stamp as stamp
+
+    config = {"seed": 0, "shard_count": 2}
+    in_flight = tmp_path / f".{STAMP}.x1y2z3.tmp"
+    in_flight.write_text("{")
+    real_read, reads = stamp.read_stamp, []
+
+    def read_then_the_rename_lands(folder):
+        rec = real_read(folder)
+        if not reads:
+            atomic_write_json(tmp_path / STAMP, {"stage": "collect", "hash": config_hash(config), "config": config})
+            in_flight.unlink()
+        reads.append(rec)
+        return rec
+
+    monkeypatch.setattr(stamp, "read_stamp", read_then_the_rename_lands)
+    assert claim(tmp_path, "collect", config) is True  # resumed: not taken for an empty folder
+    assert reads[0] is None and reads[1] == {"stage": "collect", "hash": config_hash(config), "config": config}
+
+
+def test_two_runs_claiming_one_empty_folder_at_once_cannot_both_have_it(tmp_path, monkeypatch):
+    """Both find it empty; the other's record lands first: this one is refused and the record is the other's."""
+    import common.stamp as stamp
+
+    real_check, calls = stamp.check, []
+    theirs = {"stage": "collect", "hash": config_hash({"seed": 1}), "config": {"seed": 1}}
+
+    def empty_then_theirs(folder, stage, config):
+        calls.append(1)
+        found = real_check(folder, stage, config)
+        if len(calls) == 1:
+            assert found is None
+            atomic_write_json(tmp_path / STAMP, theirs)  # the other run's claim, between our look and our write
+        return found
+
+    monkeypatch.setattr(stamp, "check", empty_then_theirs)
+    with pytest.raises(RunMismatchError, match="another collect config: seed: 1 → 0"):
+        claim(tmp_path, "collect", {"seed": 0})
+    assert json.loads((tmp_path / STAMP).read_text()) == theirs and len(calls) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == [STAMP]
+    (tmp_path / STAMP).unlink()  # the same config's run in the other process: this one resumes it
+    calls.clear()
+    theirs = {"stage": "collect", "hash": config_hash({"seed": 0}), "config": {"seed": 0}}
+    assert claim(tmp_path, "collect", {"seed": 0}) is True and len(calls) == 2
+
+
+def test_a_damaged_record_alone_is_replaced_by_a_new_run(tmp_path):
+    (tmp_path / STAMP).write_text('{"stage": "coll')  # not one of ours (they are never partial): damaged
+    assert claim(tmp_path, "collect", {"seed": 0}) is False
+    assert json.loads((tmp_path / STAMP).read_text())["config"] == {"seed": 0}
+
+
 def test_outputs_without_a_record_are_refused(tmp_path):
     (tmp_path / "frames.parquet").write_bytes(b"x")
     t0 = time.perf_counter()

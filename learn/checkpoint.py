@@ -27,8 +27,17 @@ class CheckpointError(ValueError):
 
 
 def save(path: Path, payload: dict) -> None:
-    """Write atomically (temporary file, fsync, rename)."""
-    atomic_write(Path(path), lambda tmp: torch.save({"format": FORMAT, **payload}, tmp))
+    """Write atomically (temporary file, fsync, rename); equal payloads give equal bytes.
+
+    ``torch.save`` given a path names the zip archive's folder after the file, here the temporary
+    file's random name, so two saves of one payload differed and with them every sha256 that records
+    the checkpoint (a reading's ``policy_sha256``); given an open file it names it ``archive``.
+    """
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            torch.save({"format": FORMAT, **payload}, f)
+
+    atomic_write(Path(path), write)
 
 
 def load(path: str | Path) -> dict:

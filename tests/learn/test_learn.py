@@ -254,3 +254,18 @@ def test_flip_batch_negates_the_flipped_components_reproducibly():
         torch.testing.assert_close(out_du[i], du[i] * sign)
         seen.add(tuple(flips))
     assert len(seen) == 4  # all four combinations occur (seeded)
+
+
+def test_a_checkpoint_s_bytes_are_its_payload_s_alone(tmp_path):
+    """Equal payloads saved to two paths (two temporary names) are equal files: a record's sha256 means the weights."""
+    import hashlib
+
+    from learn import checkpoint
+
+    payload = {"model": {"w": torch.arange(6.0).reshape(2, 3)}, "epoch": 3, "s": [0.3, 0.2]}
+    checkpoint.save(tmp_path / "a" / "policy.pt", payload)
+    checkpoint.save(tmp_path / "b" / "best.pt", payload)
+    digests = {hashlib.sha256(p.read_bytes()).hexdigest() for p in (tmp_path / "a" / "policy.pt",
+                                                                      tmp_path / "b" / "best.pt")}
+    assert len(digests) == 1
+    assert torch.equal(checkpoint.load(tmp_path / "b" / "best.pt")["model"]["w"], payload["model"]["w"])

@@ -9,9 +9,13 @@ memory, since a height map takes a moment and readers ask for the same plate lin
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
+import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -150,13 +154,43 @@ def run(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
     keeps it (nothing is rebuilt); with another config the run stops before building anything and
     names the plate and the fields that differ, unless ``overwrite=true`` (that plate is rebuilt).
     The index is rewritten (atomically) after each plate, so a run that is interrupted keeps every
-    plate it finished, listed, and a rerun builds only the rest. The plates are built in ``cfg.jobs``
-    worker processes (:func:`common.workers.in_workers`), each plate whole in one; the files do not
-    depend on it, and the index lists the plates in the order asked for.
+    plate it finished, listed, and a rerun builds only the rest. Two runs into one folder at once take
+    turns (:func:`folder_lock`). The plates are built in ``cfg.jobs`` worker processes
+    (:func:`common.workers.in_workers`), each plate whole in one; the files do not depend on it, and
+    the index lists the plates in the order asked for.
 
     Raises:
         RunMismatchError: a requested plate exists in ``out_dir`` built with another (or no recorded) config.
     """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out_dir):
+        return _run_locked(cfg, out_dir)
+
+
+@contextmanager
+def folder_lock(out_dir: Path) -> Iterator[None]:
+    """Hold ``out_dir``'s lock while a run builds into it (``flock`` on the folder itself: no lock file).
+
+    Another run into the same folder waits for it, then reads the index it left: the second neither
+    rebuilds what the first built nor writes an index that lacks the first's plates.
+    """
+    fd = os.open(out_dir, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            log.info("out_dir=%s: another braille-plates run is building into it; waiting for it to finish", out_dir)
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError as exc:  # a file system without flock on folders: one run at a time is then the user's
+            log.warning("out_dir=%s: cannot lock it (%s); do not run two braille-plates into it at once", out_dir, exc)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _run_locked(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
+    """:func:`run` with the folder's lock held."""
     index_path = out_dir / "plates.json"
     existing = json.loads(index_path.read_text(encoding="utf-8")) if index_path.is_file() else {}
     reqs = requests_from(cfg)

@@ -183,6 +183,33 @@ def test_an_interrupted_run_keeps_the_plates_it_finished_and_a_rerun_builds_the_
     assert builder.plates_finished(tmp_path, ids)  # what the pipeline's plates stage asks before skipping
 
 
+def test_two_runs_into_one_folder_at_once_take_turns_and_lose_no_plate(tmp_path):
+    """The second waits for the first (the folder's lock), then reads the index the first left: both listed."""
+    import fcntl
+    import os
+    import shutil
+    import threading
+
+    other = tmp_path / "other"
+    run(config("corpus.ids=[en06]", "preview=false", "jobs=1"), other)  # what the first run will have built
+    folder = tmp_path / "plates"
+    folder.mkdir()
+    fd = os.open(folder, os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_EX)  # the first run, building
+    second = threading.Thread(target=run, args=(config("corpus.ids=[zh06]", "preview=false", "jobs=1"), folder))
+    second.start()
+    try:
+        second.join(1.0)
+        assert second.is_alive()  # waiting for the first
+        shutil.copytree(other / "en06", folder / "en06")  # the first run finishes: its plate and its index
+        shutil.copy(other / "plates.json", folder / "plates.json")
+    finally:
+        os.close(fd)
+    second.join(120)
+    assert list(json.loads((folder / "plates.json").read_text(encoding="utf-8"))) == ["en06", "zh06"]
+    assert load_plate(folder / "zh06").plate_id == "zh06" and load_plate(folder / "en06").plate_id == "en06"
+
+
 def test_plates_built_in_worker_processes_are_the_same_files_listed_in_the_same_order(tmp_path):
     """jobs=2 builds each plate whole in a worker: the same bytes, the index in the order asked for."""
     ids = "corpus.ids=[zh06,en06,en07]"

@@ -213,9 +213,11 @@ def _run_locked(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
     built: dict[str, dict] = {}
     bar = tqdm(total=len(todo), desc="plates", unit="plate", disable=not cfg.progress or len(todo) < 2)
 
-    def finished(k: int, got: tuple[dict, int]) -> None:
-        entry, dots = got
+    def finished(k: int, got: tuple[dict, int, float]) -> None:
+        entry, dots, seconds = got
         pid = todo[k].plate_id
+        # the time goes to the log, not the index: equal plates give an equal plates.json (a reading records its sha256)
+        log.info("plate %s: %d dots, built in %.1f s", pid, dots, seconds)
         built[pid] = entry | {"config_hash": config_hash(stamps[pid]), "config": stamps[pid]}
         bar.update(1)
         bar.set_postfix(plate=pid, dots=dots)
@@ -240,12 +242,12 @@ def _run_locked(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
     return index
 
 
-def _build_and_write(req: PlateRequest, cfg: PlatesAppConfig, out_dir: Path) -> tuple[dict, int]:
-    """Build one plate and write its folder; returns its index entry (without the config) and its dot count."""
+def _build_and_write(req: PlateRequest, cfg: PlatesAppConfig, out_dir: Path) -> tuple[dict, int, float]:
+    """Build one plate and write its folder; returns its index entry (without the config), dots and seconds."""
     t0 = time.perf_counter()
     plate = build_plate(req, cfg.plate)
     write_plate_dir(out_dir, plate.plate_id, plate_files(plate, cfg))
-    return index_entry(plate, cfg) | {"seconds": round(time.perf_counter() - t0, 3)}, len(plate.dot_centres())
+    return index_entry(plate, cfg), len(plate.dot_centres()), time.perf_counter() - t0
 
 
 def _in_order(keep: dict[str, dict], built: dict[str, dict], todo: list[PlateRequest]) -> dict[str, dict]:

@@ -218,9 +218,9 @@ def test_plates_built_in_worker_processes_are_the_same_files_listed_in_the_same_
     assert list(one) == list(two) == ["zh06", "en06", "en07"]
     index = json.loads((tmp_path / "two" / "plates.json").read_text(encoding="utf-8"))
     assert list(index) == list(one)
+    assert (tmp_path / "two" / "plates.json").read_bytes() == (tmp_path / "one" / "plates.json").read_bytes()
     for pid in one:
-        assert {k: v for k, v in one[pid].items() if k != "seconds"} == {k: v for k, v in two[pid].items()
-                                                                          if k != "seconds"}
+        assert one[pid] == two[pid]
         files = sorted(p.name for p in (tmp_path / "one" / pid).iterdir())
         assert files == sorted(p.name for p in (tmp_path / "two" / pid).iterdir()) and files
         for name in files:

@@ -56,16 +56,21 @@ def create_exclusive_json(path: Path, obj, sort_keys: bool = True) -> bool:
 
     Written and synced under a temporary name, then hard-linked to ``path`` (which fails where ``path``
     exists): a reader never sees part of the file, and of two processes creating it at once exactly one
-    succeeds.
+    succeeds. On a file system without hard links it is renamed into place where ``path`` is absent (the
+    check and the rename are then two steps, as with :func:`atomic_write`).
     """
     created = []
 
     def link(tmp: Path, final: Path) -> None:
         try:
             os.link(tmp, final)
-            created.append(True)
         except FileExistsError:
-            pass
+            return
+        except OSError:  # no hard links here (EPERM, ENOTSUP, ...)
+            if final.exists():
+                return
+            os.replace(tmp, final)
+        created.append(True)
 
     text = json.dumps(obj, indent=1, sort_keys=sort_keys, ensure_ascii=False) + "\n"
     _written_beside(path, lambda p: p.write_bytes(text.encode("utf-8")), link)

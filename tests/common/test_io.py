@@ -44,3 +44,14 @@ def test_an_exclusive_file_is_created_once_and_whole(tmp_path):
     assert create_exclusive_json(tmp_path / "r.json", {"who": "second"}) is False  # there already: left as it was
     assert json.loads((tmp_path / "r.json").read_text()) == {"who": "first"}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]  # no temporary file left either way
+
+
+def test_without_hard_links_an_exclusive_file_is_still_created_once(tmp_path, monkeypatch):
+    def no_links(src, dst, **kw):
+        raise PermissionError(1, "Operation not permitted")  # what a file system without hard links says
+
+    monkeypatch.setattr(os, "link", no_links)
+    assert create_exclusive_json(tmp_path / "r.json", {"who": "first"}) is True
+    assert create_exclusive_json(tmp_path / "r.json", {"who": "second"}) is False
+    assert json.loads((tmp_path / "r.json").read_text()) == {"who": "first"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]

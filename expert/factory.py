@@ -357,16 +357,17 @@ def try_merge_when_complete(cfg: CollectAppConfig, root: Path) -> Path | None:
     """After a shard of a multirun: merge if every shard is complete and nobody else is merging."""
     if validate_shards(root, cfg.n_shards):
         return None
-    lock = root / ".merge.lock"
+    # flock, not a file's existence: a merger that is killed releases it (a left-over lock file from one
+    # used to stop every later shard from merging, silently)
+    fd = os.open(root / ".merge.lock", os.O_CREAT | os.O_RDWR, 0o644)
     try:
-        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-    except FileExistsError:
-        return None
-    try:
-        os.close(fd)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return None  # another shard is merging now
         return merge(cfg, root)
     finally:
-        lock.unlink(missing_ok=True)
+        os.close(fd)  # releases the lock
 
 
 def collect_all(cfg: CollectAppConfig, root: Path) -> dict:

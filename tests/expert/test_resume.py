@@ -102,3 +102,26 @@ def test_an_image_that_does_not_decode_is_named_by_validate_and_by_the_loader(sy
     assert any(__import__("re").search(where + ".*does not decode", p) for p in validate_dataset(ds))
     with pytest.raises(DatasetError, match=where):
         BrailleDataset(ds).split("train")
+
+
+def test_a_merge_lock_left_by_a_killed_merger_does_not_stop_the_merge(quick_dataset, tmp_path):
+    """The last shard merges even where a merger was killed (its lock file left); it waits for a live one."""
+    import fcntl
+    import os
+
+    from expert.factory import try_merge_when_complete
+
+    root, _ = quick_dataset
+    copy = tmp_path / "c"
+    shutil.copytree(root, copy)
+    shutil.rmtree(copy / "dataset")
+    (copy / ".merge.lock").write_text("")  # what a merger killed mid-merge leaves behind
+    cfg = collect_config(f"out_dir={copy}")
+    assert try_merge_when_complete(cfg, copy) == copy / "dataset"
+    assert checksums(copy) == checksums(root)
+    fd = os.open(copy / ".merge.lock", os.O_RDWR)
+    fcntl.flock(fd, fcntl.LOCK_EX)  # another shard's process, merging now
+    try:
+        assert try_merge_when_complete(cfg, copy) is None  # left to it
+    finally:
+        os.close(fd)

@@ -21,6 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks.host import host
+
 
 def collect(args: list[str], out: Path) -> tuple[float, dict]:
     t0 = time.perf_counter()
@@ -39,7 +41,7 @@ def main() -> None:
     parser.add_argument("--multirun", action="store_true", help="also time a Hydra joblib multirun of the shards")
     args = parser.parse_args()
     base = [f"experiment={args.experiment}", f"n_shards={args.n_shards}"]
-    result = {"benchmark": "collect", "experiment": args.experiment, "cpus": os.cpu_count(), "runs": {}}
+    result = {"benchmark": "collect", "host": host(), "experiment": args.experiment, "cpus": os.cpu_count(), "runs": {}}
     with tempfile.TemporaryDirectory() as tmp:
         runs = [("1_process", [], ["jobs=1"]), ("2_jobs", [], ["jobs=2"])]
         if args.multirun:

@@ -27,6 +27,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import reconstruct.lexicon as lx  # noqa: E402
+from benchmarks.host import host  # noqa: E402
 from reconstruct.channel import CellErrorModel  # noqa: E402
 from reconstruct.decode import NoisyChannelDecoder, decode_cells  # noqa: E402
 from reconstruct.evaluate import PAPER_FULL_CELL_ACCURACY, TEST_AND_ONLINE, corpus_lines  # noqa: E402
@@ -45,7 +46,7 @@ def main() -> None:
     args = ap.parse_args()
     model = CellErrorModel.load(Path(args.error_model)) if args.error_model else CellErrorModel()
     lines = corpus_lines(TEST_AND_ONLINE)
-    out: dict = {"error_model": model.source, "cpu_count": os.cpu_count(), "lexicon_build_s": {},
+    out: dict = {"host": host(), "error_model": model.source, "cpu_count": os.cpu_count(), "lexicon_build_s": {},
                  "lexicon_load_s": {}}
     with tempfile.TemporaryDirectory() as tmp:
         cfg = lx.LexiconConfig(cache_dir=tmp)

@@ -31,6 +31,7 @@ import time
 import numpy as np
 import torch
 
+from benchmarks.host import host
 from learn.data import preprocess
 from learn.loss import multi_head_loss
 from learn.model import MultiHeadPolicy
@@ -145,7 +146,7 @@ def main() -> None:
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     cpu_size, full = (224, 128), (700, 400)
     result = {
-        "benchmark": "learn", "device": str(device), "torch": str(torch.__version__),
+        "benchmark": "learn", "host": host(), "device": str(device), "torch": str(torch.__version__),
         "threads": torch.get_num_threads(),
         "python": platform.python_version(),
         "train_images_per_s": {"224x128": round(train_rate(cpu_size, args.steps, device), 2),

@@ -24,6 +24,7 @@ from pathlib import Path
 # `plates` package: drop that folder before importing the package.
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
+from benchmarks.host import host  # noqa: E402
 from plates.corpus import corpus  # noqa: E402
 from plates.geometry import DEFAULT_PRESET, resolve_geometry  # noqa: E402
 from plates.heightmap import height_map  # noqa: E402
@@ -92,6 +93,7 @@ def main() -> None:
     args = parser.parse_args()
     result = {
         "benchmark": "plates",
+        "host": host(),
         "machine": {"python": platform.python_version(), "processor": platform.machine()},
         "repeats": args.repeats,
         "en": bench("en01", args.repeats),

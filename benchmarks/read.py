@@ -36,6 +36,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from benchmarks.host import host  # noqa: E402
 from learn import checkpoint  # noqa: E402
 from learn.closed_loop.config import ReadAppConfig  # noqa: E402
 from learn.closed_loop.loop import LineJob, ReadConfig, read_line, read_lines  # noqa: E402
@@ -108,7 +109,7 @@ def main() -> None:
                         help="a braille-read override for the reading run (repeatable; then no target is checked)")
     parser.add_argument("--skip-reading", action="store_true")
     args = parser.parse_args()
-    result = {"benchmark": "read", "cpus": os.cpu_count(), "threads": torch.get_num_threads(),
+    result = {"benchmark": "read", "host": host(), "cpus": os.cpu_count(), "threads": torch.get_num_threads(),
               "policy": args.policy or "random initialisation"}
     with tempfile.TemporaryDirectory() as tmp:
         ck_path = _checkpoint(args.policy, Path(tmp))

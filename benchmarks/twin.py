@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 import pybullet as pb  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
+from benchmarks.host import host  # noqa: E402
 from plates.builder import corpus_plate  # noqa: E402
 from plates.window import SensingWindow  # noqa: E402
 from twin.contact import ContactConfig, ideal_contact_pose, ideal_T_PS, nominal_trajectory, perturbed_pose  # noqa: E402
@@ -168,6 +169,7 @@ def main() -> None:
                        for label, reuse in (("reused_last_solve", True), ("solved_again", False))}
     result = {
         "benchmark": "twin",
+        "host": host(),
         "machine": {"python": platform.python_version(), "processor": platform.machine(), "cv2_threads": 1},
         "resolution": [700, 400],
         "sensor": sensor,

@@ -31,6 +31,7 @@ def test_read_benchmark_reconstructs_a_line_compares_lockstep_with_line_by_line_
     assert run["presses"]["asked"] >= run["presses"]["pressed"] > 0
     assert 0 < run["reading_s"] < run["wall_s"]
     assert "reading_target" not in out  # a reduced reading is not held against the target
+    assert out["host"]["cores"] >= 1 and out["host"]["machine"]  # the host the numbers describe
 
 
 def test_twin_benchmark_times_the_sensor_its_contact_solve_the_camera_and_presses():
@@ -44,3 +45,17 @@ def test_twin_benchmark_times_the_sensor_its_contact_solve_the_camera_and_presse
         assert solve["cells_in_reach"] > 0 and solve["auto_ms"] > 0 and solve["fft_only_ms"] > 0
         assert sensor[case]["frames_per_s"] > 0
     assert all(r > 0 for r in out["ratio_sensor_over_camera"].values())
+    assert out["host"]["cores"] >= 1
+
+
+def test_the_host_is_named_from_the_first_processor_of_cpuinfo(tmp_path):
+    from benchmarks.host import host
+
+    (tmp_path / "cpuinfo").write_text(
+        "processor\t: 0\nvendor_id\t: GenuineIntel\ncpu family\t: 6\n"
+        "model name\t: Intel(R) Xeon(R) CPU @ 2.00GHz\nflags\t\t: fpu sse2 avx2 fma avx512f avx512_vnni\n\n"
+        "processor\t: 1\nmodel name\t: another\nflags\t\t: fpu amx_tile\n")
+    h = host(tmp_path / "cpuinfo")
+    assert h["cpu"] == "Intel(R) Xeon(R) CPU @ 2.00GHz" and h["cpu_family"] == 6
+    assert h["simd"] == ["avx2", "fma", "avx512f", "avx512_vnni"]  # no bfloat16, no AMX: the first processor's
+    assert host(tmp_path / "missing")["cpu"] is None and host(tmp_path / "missing")["simd"] == []

@@ -30,8 +30,8 @@ def save(path: Path, payload: dict) -> None:
     """Write atomically (temporary file, fsync, rename); equal payloads give equal bytes.
 
     ``torch.save`` given a path names the zip archive's folder after the file, here the temporary
-    file's random name, so two saves of one payload differed and with them every sha256 that records
-    the checkpoint (a reading's ``policy_sha256``); given an open file it names it ``archive``.
+    file's random name, so two saves of one payload (a copy, a kept best epoch) differed, and with
+    them any sha256 of the file; given an open file it names it ``archive``.
     """
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as f:

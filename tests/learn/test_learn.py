@@ -257,7 +257,7 @@ def test_flip_batch_negates_the_flipped_components_reproducibly():
 
 
 def test_a_checkpoint_s_bytes_are_its_payload_s_alone(tmp_path):
-    """Equal payloads saved to two paths (two temporary names) are equal files: a record's sha256 means the weights."""
+    """Equal payloads saved to two paths (two temporary names) are equal files: a sha256 of one names its payload."""
     import hashlib
 
     from learn import checkpoint

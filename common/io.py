@@ -6,12 +6,17 @@ killed mid-write leaves at most an orphaned ``.<name>.*.tmp`` that the next run 
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar("T")
 
 
 def public_mode(directory: bool = False) -> int:
@@ -25,8 +30,8 @@ def public_mode(directory: bool = False) -> int:
     return (0o777 if directory else 0o666) & ~mask
 
 
-def _written_beside(path: Path, write: Callable[[Path], None], place: Callable[[Path, Path], None]) -> None:
-    """Call ``write(tmp)`` on a temporary path beside ``path``, fsync it, then ``place(tmp, path)``."""
+def _written_beside(path: Path, write: Callable[[Path], None], place: Callable[[Path, Path], T]) -> T:
+    """Call ``write(tmp)`` on a temporary path beside ``path``, fsync it, then return ``place(tmp, path)``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -36,7 +41,7 @@ def _written_beside(path: Path, write: Callable[[Path], None], place: Callable[[
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.chmod(tmp, public_mode())
-        place(Path(tmp), path)
+        return place(Path(tmp), path)
     finally:
         Path(tmp).unlink(missing_ok=True)  # gone already where ``place`` renamed it
 
@@ -59,22 +64,19 @@ def create_exclusive_json(path: Path, obj, sort_keys: bool = True) -> bool:
     succeeds. On a file system without hard links it is renamed into place where ``path`` is absent (the
     check and the rename are then two steps, as with :func:`atomic_write`).
     """
-    created = []
-
-    def link(tmp: Path, final: Path) -> None:
+    def link(tmp: Path, final: Path) -> bool:
         try:
             os.link(tmp, final)
         except FileExistsError:
-            return
+            return False
         except OSError:  # no hard links here (EPERM, ENOTSUP, ...)
             if final.exists():
-                return
+                return False
             os.replace(tmp, final)
-        created.append(True)
+        return True
 
     text = json.dumps(obj, indent=1, sort_keys=sort_keys, ensure_ascii=False) + "\n"
-    _written_beside(path, lambda p: p.write_bytes(text.encode("utf-8")), link)
-    return bool(created)
+    return _written_beside(path, lambda p: p.write_bytes(text.encode("utf-8")), link)
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -113,3 +115,26 @@ def verify_checksums(root: Path, sums: dict[str, str], label: str = "") -> list[
         elif sha256(p) != digest:
             problems.append(f"{label}{rel}: checksum mismatch (corrupted or partially written)")
     return problems
+
+
+@contextmanager
+def flocked(path: Path, wait: Callable[[], None] | None = None) -> Iterator[bool]:
+    """Hold an exclusive ``flock`` on ``path`` (a folder, or a lock file made if missing); yields whether it is held.
+
+    Another process's lock is waited for where ``wait`` is given (called first, e.g. to log that this
+    one waits), else not: ``False``. The lock goes with this process (a killed holder leaves none).
+    """
+    path = Path(path)
+    fd = os.open(path, os.O_RDONLY) if path.is_dir() else os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            held = True
+        except BlockingIOError:
+            held = wait is not None
+            if held:
+                wait()
+                fcntl.flock(fd, fcntl.LOCK_EX)
+        yield held
+    finally:
+        os.close(fd)  # releases the lock

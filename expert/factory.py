@@ -25,7 +25,6 @@ with another config (seed, design, n_shards, twin, …) stops and names the fiel
 
 from __future__ import annotations
 
-import fcntl
 import json
 import logging
 import os
@@ -38,7 +37,7 @@ import pyarrow as pa
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from common.io import atomic_write_json, sha256, verify_checksums
+from common.io import atomic_write_json, flocked, sha256, verify_checksums
 from common.provenance import git_commit, package_versions
 from common.stamp import claim, fingerprint
 from common.workers import in_workers
@@ -96,16 +95,11 @@ def shard_lock(root: Path, shard: int):
     """Hold the shard's lock for the duration (a second process on the same shard is refused)."""
     sdir = shard_dir(root, shard)
     sdir.mkdir(parents=True, exist_ok=True)
-    fd = os.open(sdir / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+    with flocked(sdir / ".lock") as held:
+        if not held:
             raise RuntimeError(f"shard {shard} of {root} is being collected by another process (it holds "
-                               f"{sdir / '.lock'}); wait for it to finish, or collect into another out_dir") from None
+                               f"{sdir / '.lock'}); wait for it to finish, or collect into another out_dir")
         yield
-    finally:
-        os.close(fd)  # releases the lock
 
 
 def _seed(*parts: int) -> np.random.Generator:
@@ -357,17 +351,10 @@ def try_merge_when_complete(cfg: CollectAppConfig, root: Path) -> Path | None:
     """After a shard of a multirun: merge if every shard is complete and nobody else is merging."""
     if validate_shards(root, cfg.n_shards):
         return None
-    # flock, not a file's existence: a merger that is killed releases it (a left-over lock file from one
+    # a lock, not a file's existence: a merger that is killed releases it (a left-over lock file from one
     # used to stop every later shard from merging, silently)
-    fd = os.open(root / ".merge.lock", os.O_CREAT | os.O_RDWR, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            return None  # another shard is merging now
-        return merge(cfg, root)
-    finally:
-        os.close(fd)  # releases the lock
+    with flocked(root / ".merge.lock") as held:
+        return merge(cfg, root) if held else None  # not held: another shard is merging now
 
 
 def collect_all(cfg: CollectAppConfig, root: Path) -> dict:

@@ -9,20 +9,18 @@ memory, since a height map takes a moment and readers ask for the same plate lin
 
 from __future__ import annotations
 
-import fcntl
 import json
 import logging
-import os
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 from tqdm import tqdm
 
-from common.io import atomic_write_json
+from common.io import atomic_write_json, flocked
 from common.stamp import RunMismatchError, config_hash, differences, fingerprint
 from plates.config import PlateConfig, PlatesAppConfig
 from plates.corpus import corpus, select
@@ -175,18 +173,13 @@ def folder_lock(out_dir: Path) -> Iterator[None]:
     Another run into the same folder waits for it, then reads the index it left: the second neither
     rebuilds what the first built nor writes an index that lacks the first's plates.
     """
-    fd = os.open(out_dir, os.O_RDONLY)
-    try:
+    with ExitStack() as held:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            log.info("out_dir=%s: another braille-plates run is building into it; waiting for it to finish", out_dir)
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            held.enter_context(flocked(out_dir, wait=lambda: log.info(
+                "out_dir=%s: another braille-plates run is building into it; waiting for it to finish", out_dir)))
         except OSError as exc:  # a file system without flock on folders: one run at a time is then the user's
             log.warning("out_dir=%s: cannot lock it (%s); do not run two braille-plates into it at once", out_dir, exc)
         yield
-    finally:
-        os.close(fd)  # releases the lock
 
 
 def _run_locked(cfg: PlatesAppConfig, out_dir: Path) -> dict[str, dict]:
